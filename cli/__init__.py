@@ -1,0 +1,1 @@
+"""The click layer of posetrack (installed as the package ``posetrack_cli``)."""

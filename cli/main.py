@@ -1,0 +1,50 @@
+"""Entry point: the ``posetrack`` command group and its error handling."""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Sequence
+from typing import Any
+
+import click
+
+from posetrack import __version__
+from posetrack.errors import PosetrackError
+
+
+class PosetrackGroup(click.Group):
+    """A group that turns every :class:`PosetrackError` into one line and exit code 2."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        try:
+            return super().invoke(ctx)
+        except PosetrackError as exc:
+            click.echo(f"posetrack: error: {exc}", err=True)
+            ctx.exit(2)
+
+
+@click.group(cls=PosetrackGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="posetrack")
+def cli() -> None:
+    """Track full-body pose from a depth-camera stream, and evaluate the tracking."""
+
+
+def _register() -> None:
+    # one module per subcommand; imported here so that `posetrack --help` lists them all
+    from posetrack_cli import build_db, model
+
+    cli.add_command(build_db.build_db)
+    cli.add_command(build_db.db_info)
+    cli.add_command(model.model)
+
+
+_register()
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """Console-script entry point."""
+    cli.main(args=list(argv) if argv is not None else None, prog_name="posetrack")
+
+
+if __name__ == "__main__":  # pragma: no cover
+    main(sys.argv[1:])

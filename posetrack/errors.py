@@ -1,0 +1,74 @@
+"""The exception tree of posetrack.
+
+Every error that bad input can cause is a :class:`PosetrackError`.  Its message is one
+line that names the file, where in it (line or frame) and what is wrong, so that the
+command-line layer can print it as it is and exit non-zero.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+__all__ = [
+    "ConfigError",
+    "DatabaseError",
+    "InputFileError",
+    "MocapFormatError",
+    "PosetrackError",
+    "SkeletonMapError",
+]
+
+
+class PosetrackError(Exception):
+    """Base class of all errors posetrack raises on purpose."""
+
+
+class InputFileError(PosetrackError):
+    """A problem in an input file, located by file and optionally line or frame.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file that holds the problem.
+    message : str
+        What is wrong, without the location.
+    line : int, optional
+        1-based line number in ``path``.
+    frame : int, optional
+        Frame number as the file numbers it.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        message: str,
+        *,
+        line: int | None = None,
+        frame: int | None = None,
+    ) -> None:
+        self.path = str(path)
+        self.line = line
+        self.frame = frame
+        self.reason = message
+        where = self.path
+        if line is not None:
+            where += f":{line}"
+        if frame is not None:
+            where += f" (frame {frame})"
+        super().__init__(f"{where}: {message}")
+
+
+class MocapFormatError(InputFileError):
+    """A motion-capture file (ASF, AMC, BVH) is malformed or does not match its skeleton."""
+
+
+class SkeletonMapError(InputFileError):
+    """A source skeleton cannot be mapped onto posetrack's 20-joint model."""
+
+
+class DatabaseError(InputFileError):
+    """A pose-database file is missing, malformed or of an unknown schema."""
+
+
+class ConfigError(PosetrackError):
+    """A configuration file or value is invalid (unknown key, wrong type, out of range)."""

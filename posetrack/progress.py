@@ -1,0 +1,19 @@
+"""The progress-callback protocol used by long-running library functions.
+
+Library code never prints; it calls ``progress(stage, done, total)`` now and then, and
+the command-line layer draws a bar.  ``None`` means no reporting.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+
+class Progress(Protocol):
+    def __call__(self, stage: str, done: int, total: int) -> None: ...
+
+
+def report(progress: Progress | None, stage: str, done: int, total: int) -> None:
+    """Call ``progress`` if there is one."""
+    if progress is not None:
+        progress(stage, done, total)
