@@ -13,7 +13,14 @@ from posetrack.errors import PosetrackError
 
 
 class PosetrackGroup(click.Group):
-    """A group that turns every :class:`PosetrackError` into one line and exit code 2."""
+    """A group that turns every :class:`PosetrackError` into one line and exit code 2.
+
+    It also keeps the raw arguments, so that outputs can record their command line.
+    """
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        ctx.meta["posetrack.argv"] = list(args)
+        return super().parse_args(ctx, args)
 
     def invoke(self, ctx: click.Context) -> Any:
         try:

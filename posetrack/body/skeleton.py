@@ -88,7 +88,10 @@ __all__ = [
     "default_skeleton",
     "dof_names",
     "forward_kinematics",
+    "group_of_joint",
+    "group_rotation",
     "group_slice",
+    "root_rotation",
     "local_rotations",
     "segment_transforms",
     "theta_limits",
@@ -507,16 +510,35 @@ def local_rotations(theta: FloatArray) -> FloatArray:
     """
     f = theta.shape[0]
     out = np.broadcast_to(np.eye(3), (f, N_JOINTS, 3, 3)).copy()
-    out[:, 0] = roty(theta[:, 3]) @ rotx(theta[:, 4]) @ rotz(theta[:, 5])
-    for g, off in zip(DOF_GROUPS, _GROUP_OFFSETS, strict=True):
-        if g.kind == "rotvec":
-            out[:, g.joint] = rotvec_to_matrix(theta[:, off : off + 3])
-        else:
-            r = axis_angle_matrix(np.array(g.axes[0]), theta[:, off])
-            for k in range(1, len(g.axes)):
-                r = r @ axis_angle_matrix(np.array(g.axes[k]), theta[:, off + k])
-            out[:, g.joint] = r
+    out[:, 0] = root_rotation(theta)
+    for g in DOF_GROUPS:
+        out[:, g.joint] = group_rotation(theta, g)
     return out
+
+
+def root_rotation(theta: FloatArray) -> FloatArray:
+    """Root rotation ``G_0 = Ry(yaw) @ Rx(pitch) @ Rz(roll)``, (F, 3, 3), of θ (F, N_DOF)."""
+    out: FloatArray = roty(theta[:, 3]) @ rotx(theta[:, 4]) @ rotz(theta[:, 5])
+    return out
+
+
+def group_rotation(theta: FloatArray, group: DofGroup) -> FloatArray:
+    """Local rotation (F, 3, 3) that one DOF group of θ (F, N_DOF) gives its segment."""
+    sl = group_slice(group)
+    if group.kind == "rotvec":
+        return rotvec_to_matrix(theta[:, sl])
+    r = axis_angle_matrix(np.array(group.axes[0]), theta[:, sl.start])
+    for k in range(1, len(group.axes)):
+        r = r @ axis_angle_matrix(np.array(group.axes[k]), theta[:, sl.start + k])
+    return r
+
+
+def group_of_joint(joint: int) -> DofGroup | None:
+    """The DOF group that rotates the segment ending at ``joint`` (None: no DOFs)."""
+    for g in DOF_GROUPS:
+        if g.joint == joint:
+            return g
+    return None
 
 
 def _as_frames(theta: NDArray[np.floating] | Sequence[float]) -> tuple[FloatArray, bool]:

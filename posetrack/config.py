@@ -1,0 +1,157 @@
+"""Parameters: one frozen dataclass per stage, and the TOML file that can set them.
+
+A configuration file has one table per stage (``[model]``, ``[database]`` ...); each key
+is a field of that stage's dataclass.  Unknown tables, unknown keys and values of the
+wrong type are errors that name the file and the key.  Command-line flags beat the file,
+the file beats the defaults.  The resolved configuration is recorded with every output.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, TypeVar
+
+from posetrack.body.ik import IKParams
+from posetrack.body.skeleton import BodyShape
+from posetrack.errors import ConfigError
+
+__all__ = [
+    "Config",
+    "DatabaseParams",
+    "load_config",
+    "params_from_mapping",
+    "to_dict",
+]
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class DatabaseParams:
+    """Parameters of the pose database (paper §2, "Pose database").
+
+    Attributes
+    ----------
+    threshold_m : float
+        Greedy sampling stops when the largest distance of an input pose to the selected
+        set falls below this (mean joint distance, metres; the paper's 1.8 cm).
+    start_index : int
+        Index (in input order) of the pose the greedy selection starts from.
+    frame_step : int
+        Use every ``frame_step``-th frame of each input motion (1 = all frames).
+    """
+
+    threshold_m: float = 0.018
+    start_index: int = 0
+    frame_step: int = 1
+
+    def __post_init__(self) -> None:
+        if not self.threshold_m > 0:
+            raise ConfigError(f"database.threshold_m must be > 0, got {self.threshold_m}")
+        if self.frame_step < 1:
+            raise ConfigError(f"database.frame_step must be >= 1, got {self.frame_step}")
+        if self.start_index < 0:
+            raise ConfigError(f"database.start_index must be >= 0, got {self.start_index}")
+
+
+@dataclass(frozen=True)
+class Config:
+    """All stages' parameters."""
+
+    model: BodyShape = field(default_factory=BodyShape)
+    ik: IKParams = field(default_factory=IKParams)
+    database: DatabaseParams = field(default_factory=DatabaseParams)
+
+
+def _field_types(cls: type) -> dict[str, Any]:
+    hints = typing.get_type_hints(cls)
+    return {f.name: hints[f.name] for f in fields(cls)}
+
+
+def _check_type(value: Any, typ: Any) -> bool:
+    if typ is float:
+        return isinstance(value, int | float) and not isinstance(value, bool)
+    if typ is int:
+        return isinstance(value, int) and not isinstance(value, bool)
+    if typ is bool:
+        return isinstance(value, bool)
+    if typ is str:
+        return isinstance(value, str)
+    origin = typing.get_origin(typ)
+    if origin in (typing.Union, types.UnionType):
+        return any(_check_type(value, a) for a in typing.get_args(typ))
+    if typ is type(None):
+        return value is None
+    return True
+
+
+def params_from_mapping(
+    cls: type[T], mapping: Mapping[str, Any], *, where: str, base: T | None = None
+) -> T:
+    """Build a parameter dataclass from a mapping, rejecting unknown keys and bad types.
+
+    Parameters
+    ----------
+    cls : dataclass type
+    mapping : mapping
+        Keys are field names.
+    where : str
+        Used in error messages (e.g. ``"config.toml [database]"``).
+    base : instance of cls, optional
+        Values not in ``mapping`` come from here (default: the dataclass defaults).
+    """
+    types_ = _field_types(cls)
+    unknown = sorted(set(mapping) - set(types_))
+    if unknown:
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(types_))})"
+        )
+    for k, v in mapping.items():
+        if not _check_type(v, types_[k]):
+            raise ConfigError(f"{where}: {k} = {v!r} is not of type {types_[k]}")
+    start = base if base is not None else cls()
+    try:
+        values = {k: (float(v) if types_[k] is float else v) for k, v in mapping.items()}
+        return dataclasses.replace(start, **values)  # type: ignore[type-var]
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{where}: {exc}") from exc
+
+
+def load_config(path: str | Path | None) -> Config:
+    """Read a TOML configuration file (``None``: all defaults)."""
+    if path is None:
+        return Config()
+    p = Path(path)
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{p}: no such configuration file") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
+    sections = {f.name: f for f in fields(Config)}
+    unknown = sorted(set(data) - set(sections))
+    if unknown:
+        raise ConfigError(
+            f"{p}: unknown table(s) {', '.join(unknown)} (known: {', '.join(sorted(sections))})"
+        )
+    kwargs: dict[str, Any] = {}
+    for name, f in sections.items():
+        if name in data:
+            sub = data[name]
+            if not isinstance(sub, dict):
+                raise ConfigError(f"{p}: [{name}] must be a table")
+            typ = typing.get_type_hints(Config)[name]
+            kwargs[name] = params_from_mapping(typ, sub, where=f"{p} [{name}]")
+    return Config(**kwargs)
+
+
+def to_dict(obj: Any) -> dict[str, Any]:
+    """A parameter dataclass (or :class:`Config`) as a plain, JSON-serialisable dict."""
+    out: dict[str, Any] = dataclasses.asdict(obj)
+    return out
