@@ -126,7 +126,7 @@ PARENTS: tuple[int, ...] = (-1, 0, 1, 2, 2, 4, 5, 6, 2, 8, 9, 10, 0, 12, 13, 14,
 #: The five end effectors of the paper (§2), in the order of the feature vector E⁵.
 END_EFFECTORS: tuple[str, ...] = ("left_hand", "right_hand", "left_foot", "right_foot", "head")
 
-_FOOT_DIR = np.array([0.0, -0.2, 1.0]) / np.linalg.norm([0.0, -0.2, 1.0])
+_FOOT_DIR = np.array([0.0, -0.1, 1.0]) / np.linalg.norm([0.0, -0.1, 1.0])
 
 #: Canonical rest direction of segment ``parent(j) -> j`` (unit vectors; row 0 unused).
 REST_DIRECTIONS: FloatArray = np.array(
@@ -238,8 +238,8 @@ def _arm(side: str, sign: float) -> list[DofGroup]:
             j[f"{s}_shoulder"],
             "axes",
             ((0.0, -sign, 0.0), (0.0, 0.0, sign)),
-            _deg(-30, -15),
-            _deg(30, 35),
+            _deg(-30, -25),
+            _deg(30, 55),
             (f"{s}_clavicle_protraction", f"{s}_clavicle_elevation"),
         ),
         DofGroup(
@@ -265,8 +265,8 @@ def _arm(side: str, sign: float) -> list[DofGroup]:
             j[f"{s}_hand"],
             "axes",
             ((0.0, 0.0, sign), (0.0, -sign, 0.0)),
-            _deg(-80, -40),
-            _deg(80, 40),
+            _deg(-80, -50),
+            _deg(80, 50),
             (f"{s}_wrist_flexion", f"{s}_wrist_deviation"),
         ),
     ]
@@ -290,7 +290,7 @@ def _leg(side: str, sign: float) -> list[DofGroup]:
             j[f"{s}_ankle"],
             "axes",
             (X,),
-            _deg(-5),
+            _deg(-10),
             _deg(160),
             (f"{s}_knee_flexion",),
         ),
@@ -299,8 +299,8 @@ def _leg(side: str, sign: float) -> list[DofGroup]:
             j[f"{s}_foot"],
             "axes",
             (X, (0.0, sign, 0.0)),
-            _deg(-50, -40),
-            _deg(60, 40),
+            _deg(-65, -45),
+            _deg(65, 45),
             (f"{s}_ankle_flexion", f"{s}_ankle_rotation"),
         ),
     ]
@@ -424,7 +424,7 @@ class BodyShape:
     def bone_lengths_m(self, base_m: FloatArray | None = None) -> FloatArray:
         """Bone lengths of this shape, (20,) metres, from ``base_m`` (default model's)."""
         b = DEFAULT_BONE_LENGTHS_M if base_m is None else np.asarray(base_m, dtype=np.float64)
-        f = np.full(N_JOINTS, self.height_scale)
+        f = np.full(N_JOINTS, float(self.height_scale))
         for name in ("spine", "neck", "head"):
             f[JOINT_INDEX[name]] *= self.torso_length
         for side in ("left", "right"):

@@ -1,0 +1,146 @@
+"""``posetrack model``: write the body mesh (rest pose or a mocap frame) as OBJ and PNG."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+import numpy as np
+
+from posetrack.body.mesh import build_mesh
+from posetrack.body.preview import render_preview
+from posetrack.body.skeleton import N_DOF, BodyShape, default_skeleton, forward_kinematics
+from posetrack.body.skinning import skin
+from posetrack.io.obj import write_obj
+
+__all__ = ["model"]
+
+_SHAPE_FLAGS = (
+    ("height_scale", "--height-scale", "Scale of every bone length and girth"),
+    ("girth_scale", "--girth-scale", "Extra scale of every girth"),
+    ("arm_length", "--arm-length", "Extra scale of the arm bones"),
+    ("leg_length", "--leg-length", "Extra scale of the leg bones"),
+    ("torso_length", "--torso-length", "Extra scale of spine, neck and head"),
+)
+
+
+class _BadShape(click.ClickException):
+    """A shape value out of range: one line on standard error, exit code 2."""
+
+    exit_code = 2
+
+
+def _shape(values: dict[str, float]) -> BodyShape:
+    for name, flag, _ in _SHAPE_FLAGS:
+        try:
+            BodyShape(**{name: values[name]})
+        except ValueError as exc:
+            raise _BadShape(f"{flag} {values[name]:g}: {exc}") from None
+    return BodyShape(**values)
+
+
+def _motion_pose(path: Path, frame: int | None) -> tuple[np.ndarray, int]:
+    """θ of one frame of a motion file (by the file's frame number) and that number."""
+    from posetrack.mocap.load import load_motion
+
+    motion = load_motion(path)
+    numbers = np.asarray(motion.source.frame_numbers)
+    if numbers.size == 0:
+        raise click.BadParameter(f"{path} holds no frames", param_hint="'--motion'")
+    if frame is None:
+        frame = int(numbers[0])
+    hits = np.flatnonzero(numbers == frame)
+    if hits.size == 0:
+        raise click.BadParameter(
+            f"{path} has frames {int(numbers.min())} to {int(numbers.max())}, not {frame}",
+            param_hint="'--frame'",
+        )
+    theta = np.asarray(motion.theta[int(hits[0])], dtype=np.float64)
+    return theta, frame
+
+
+def _shape_options(f: click.decorators.FC) -> click.decorators.FC:
+    for name, flag, text in reversed(_SHAPE_FLAGS):
+        f = click.option(flag, name, type=float, default=1.0, show_default=True, help=f"{text}.")(f)
+    return f
+
+
+@click.command("model")
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="The Wavefront OBJ file to write.",
+)
+@click.option(
+    "--png",
+    "png_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write a PNG preview (front and side view).",
+)
+@click.option(
+    "--motion",
+    "motion_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Pose the model by a frame of this motion file (AMC or BVH).",
+)
+@click.option(
+    "--frame",
+    type=int,
+    default=None,
+    help="Frame number as the motion file counts it [default: its first frame].",
+)
+@_shape_options
+def model(
+    out_path: Path,
+    png_path: Path | None,
+    motion_path: Path | None,
+    frame: int | None,
+    height_scale: float,
+    girth_scale: float,
+    arm_length: float,
+    leg_length: float,
+    torso_length: float,
+) -> None:
+    """Write the body model's mesh as OBJ: the rest pose, or posed by a mocap frame.
+
+    The model is the default skeleton reshaped by the shape options; with --motion its
+    pose (θ) is taken from the file, not its bone lengths.
+    """
+    if frame is not None and motion_path is None:
+        raise click.UsageError("--frame needs --motion")
+    shape = _shape(
+        {
+            "height_scale": height_scale,
+            "girth_scale": girth_scale,
+            "arm_length": arm_length,
+            "leg_length": leg_length,
+            "torso_length": torso_length,
+        }
+    )
+    skeleton = default_skeleton(shape)
+    mesh = build_mesh(skeleton)
+    if motion_path is None:
+        theta = np.zeros(N_DOF)
+        what = "rest pose"
+    else:
+        theta, frame = _motion_pose(motion_path, frame)
+        what = f"frame {frame} of {motion_path}"
+    vertices = skin(theta, skeleton, mesh)
+    joints, _ = forward_kinematics(theta, skeleton)
+    write_obj(
+        out_path,
+        vertices,
+        mesh.faces,
+        comment=f"posetrack body model, {what}, {shape}\nunits: metres, Y up",
+    )
+    written = f"wrote {out_path} ({mesh.n_vertices} vertices, {mesh.n_faces} faces; {what})"
+    if png_path is not None:
+        render_preview(
+            vertices, mesh.faces, png_path, joints=joints, title=f"posetrack model: {what}"
+        )
+        written += f" and {png_path}"
+    click.echo(written)
