@@ -22,7 +22,7 @@ bench: install  ## benchmarks, figures in results/bench/*.json
 	$(BIN)/python benchmarks/run.py --out results/bench
 
 demo: install  ## the main job end to end
-	$(BIN)/python -m posetrack_cli.demo --data $(DATA) --out $(OUT)
+	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) bash scripts/demo.sh
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

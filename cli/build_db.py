@@ -8,12 +8,12 @@ from pathlib import Path
 
 import click
 import numpy as np
+from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
+from posetrack_cli.progress import ClickProgress
 
 from posetrack.database.build import build_database
 from posetrack.database.sampling import min_pairwise_distance
 from posetrack.database.store import read_database, write_database
-from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
-from posetrack_cli.progress import ClickProgress
 
 
 @click.command("build-db")

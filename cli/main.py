@@ -38,10 +38,11 @@ def cli() -> None:
 
 def _register() -> None:
     # one module per subcommand; imported here so that `posetrack --help` lists them all
-    from posetrack_cli import build_db, model
+    from posetrack_cli import build_db, make_motions, model
 
     cli.add_command(build_db.build_db)
     cli.add_command(build_db.db_info)
+    cli.add_command(make_motions.make_motions)
     cli.add_command(model.model)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 from types import TracebackType
 
 import click
@@ -27,7 +28,7 @@ class ClickProgress:
             self.close()
             self._stage = stage
             self._done = 0
-            bar = click.progressbar(length=max(total, 1), label=stage, file=click.get_text_stream("stderr"))
+            bar = click.progressbar(length=max(total, 1), label=stage, file=sys.stderr)
             bar.__enter__()
             self._bar = bar
         step = done - self._done

@@ -141,7 +141,7 @@ def load_config(path: str | Path | None) -> Config:
             f"{p}: unknown table(s) {', '.join(unknown)} (known: {', '.join(sorted(sections))})"
         )
     kwargs: dict[str, Any] = {}
-    for name, f in sections.items():
+    for name in sections:
         if name in data:
             sub = data[name]
             if not isinstance(sub, dict):

@@ -81,9 +81,7 @@ def make_provenance(
     files = []
     for p in inputs:
         path = Path(p)
-        files.append(
-            {"path": str(path), "sha256": file_sha256(path), "bytes": path.stat().st_size}
-        )
+        files.append({"path": str(path), "sha256": file_sha256(path), "bytes": path.stat().st_size})
     rec: dict[str, Any] = {
         "command": command,
         "posetrack_version": __version__,

@@ -263,9 +263,7 @@ def dof_axes(
     return axes, piv, seg
 
 
-def joint_jacobian(
-    theta: FloatArray, skeleton: Skeleton
-) -> tuple[FloatArray, FloatArray]:
+def joint_jacobian(theta: FloatArray, skeleton: Skeleton) -> tuple[FloatArray, FloatArray]:
     """Joint positions and their Jacobian with respect to θ's update parameters.
 
     Parameters
@@ -338,9 +336,7 @@ def fit_theta(
     return theta, err
 
 
-def _fit_chunk(
-    q: FloatArray, skeleton: Skeleton, prm: IKParams
-) -> tuple[FloatArray, FloatArray]:
+def _fit_chunk(q: FloatArray, skeleton: Skeleton, prm: IKParams) -> tuple[FloatArray, FloatArray]:
     theta = initial_theta(q, skeleton)
     f = q.shape[0]
     lam = np.full(f, prm.damping)

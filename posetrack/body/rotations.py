@@ -39,9 +39,7 @@ def axis_angle_matrix(axis: NDArray[np.float64], angle_rad: NDArray[np.float64])
     ang = np.asarray(angle_rad, dtype=np.float64)
     c = np.cos(ang)[..., None, None]
     s = np.sin(ang)[..., None, None]
-    k = np.array(
-        [[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]], dtype=np.float64
-    )
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]], dtype=np.float64)
     outer = np.outer(a, a)
     eye = np.eye(3)
     out: FloatArray = c * eye + s * k + (1.0 - c) * outer
@@ -157,7 +155,9 @@ def shortest_arc(a: NDArray[np.float64], b: NDArray[np.float64]) -> FloatArray:
     # opposite directions: any axis perpendicular to a
     opposite = (sin <= 1e-9) & (cos < 0)
     if np.any(opposite):
-        ref = np.where(np.abs(ua[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+        ref = np.where(
+            np.abs(ua[..., :1]) < 0.9, np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+        )
         perp = np.cross(ua, ref)
         perp /= np.linalg.norm(perp, axis=-1, keepdims=True)
         axis = np.where(opposite[..., None], perp, axis)

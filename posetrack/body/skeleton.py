@@ -91,8 +91,8 @@ __all__ = [
     "group_of_joint",
     "group_rotation",
     "group_slice",
-    "root_rotation",
     "local_rotations",
+    "root_rotation",
     "segment_transforms",
     "theta_limits",
 ]

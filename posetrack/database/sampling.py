@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["farthest_point_sampling", "min_pairwise_distance"]
+__all__ = ["farthest_point_sampling", "min_pairwise_distance", "nearest_distances"]
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -169,3 +169,45 @@ def min_pairwise_distance(joints_m: NDArray[np.floating]) -> tuple[float, int, i
     j = np.ascontiguousarray(joints_m, dtype=np.float64)
     d, a, b = _min_pair(j)
     return float(d), int(a), int(b)
+
+
+@numba.njit(cache=True)
+def _nearest(joints: FloatArray, ref: FloatArray, out: FloatArray) -> None:
+    n, nj, _ = joints.shape
+    for i in range(n):
+        best = np.inf
+        for r in range(ref.shape[0]):
+            s = 0.0
+            for k in range(nj):
+                dx = joints[i, k, 0] - ref[r, k, 0]
+                dy = joints[i, k, 1] - ref[r, k, 1]
+                dz = joints[i, k, 2] - ref[r, k, 2]
+                s += np.sqrt(dx * dx + dy * dy + dz * dz)
+                if s >= best * nj:
+                    break
+            d = s / nj
+            if d < best:
+                best = d
+        out[i] = best
+
+
+def nearest_distances(joints_m: NDArray[np.floating], ref_m: NDArray[np.floating]) -> FloatArray:
+    """For every pose, the mean joint distance to its nearest pose in ``ref_m``.
+
+    Exhaustive search (O(N·R) time, O(N) memory); an independent check of
+    :func:`farthest_point_sampling`'s coverage.
+
+    Parameters
+    ----------
+    joints_m : (N, J, 3) float
+    ref_m : (R, J, 3) float
+
+    Returns
+    -------
+    (N,) float64
+    """
+    j = np.ascontiguousarray(joints_m, dtype=np.float64)
+    r = np.ascontiguousarray(ref_m, dtype=np.float64)
+    out = np.empty(j.shape[0])
+    _nearest(j, r, out)
+    return out

@@ -103,7 +103,9 @@ class PoseDatabase:
             self._tree.append(cKDTree(self.features_m))
         return self._tree[0]
 
-    def query(self, features_m: NDArray[np.floating], k: int) -> tuple[FloatArray, NDArray[np.int64]]:
+    def query(
+        self, features_m: NDArray[np.floating], k: int
+    ) -> tuple[FloatArray, NDArray[np.int64]]:
         """The ``k`` poses whose features are nearest (Euclidean in 15-D).
 
         Parameters

@@ -139,9 +139,7 @@ def _punch(t: FloatArray, rng: np.random.Generator) -> FloatArray:
         th[:, group_slice(f"{side}_elbow")] = np.deg2rad(130 * (1 - p) + 5)[:, None]
         _set(th, _leg(side, np.full(t.size, 15.0), np.full(t.size, 8.0)))
         th[:, group_slice(f"{side}_knee")] = np.deg2rad(20 + 0 * t)[:, None]
-    th[:, group_slice("upper_spine")] = np.deg2rad(
-        np.stack([0 * t, 0 * t, 20 * np.sin(w)], 1)
-    )
+    th[:, group_slice("upper_spine")] = np.deg2rad(np.stack([0 * t, 0 * t, 20 * np.sin(w)], 1))
     return th
 
 
@@ -199,7 +197,9 @@ def procedural_motion(name: str, params: ProceduralParams | None = None) -> Floa
     """
     prm = params if params is not None else ProceduralParams()
     if name not in PROCEDURAL_MOTIONS:
-        raise KeyError(f"unknown procedural motion {name!r} (known: {', '.join(PROCEDURAL_MOTIONS)})")
+        raise KeyError(
+            f"unknown procedural motion {name!r} (known: {', '.join(PROCEDURAL_MOTIONS)})"
+        )
     n = max(2, round(prm.seconds * prm.fps))
     t = np.arange(n) / prm.fps
     idx = list(PROCEDURAL_MOTIONS).index(name)

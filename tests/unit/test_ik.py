@@ -75,7 +75,7 @@ def test_fit_respects_limits() -> None:
 def test_jacobian_matches_finite_differences() -> None:
     s = default_skeleton()
     th = _plausible_theta(np.random.default_rng(3), 4)
-    p, jac = joint_jacobian(th, s)
+    _, jac = joint_jacobian(th, s)
     h = 1e-6
     for k in range(N_DOF):
         d = np.zeros((4, N_DOF))

@@ -61,7 +61,7 @@ def test_root_translation_and_yaw() -> None:
     rest = s.rest_joints()
     np.testing.assert_allclose(p[0], [1.0, 2.0, 3.0])
     # Ry(90°) maps (x, y, z) -> (z, y, -x)
-    expect = np.stack([rest[:, 2], rest[:, 1], -rest[:, 0]], axis=1) + [1.0, 2.0, 3.0]
+    expect = np.stack([rest[:, 2], rest[:, 1], -rest[:, 0]], axis=1) + np.array([1.0, 2.0, 3.0])
     np.testing.assert_allclose(p, expect, atol=1e-12)
 
 
@@ -75,9 +75,7 @@ def test_elbow_and_knee_flexion_directions() -> None:
     fore = s.bone_lengths_m[J["left_wrist"]]
     # a 90° elbow flexion from the T-pose points both forearms forward (+Z)
     np.testing.assert_allclose(p[J["left_wrist"]] - p[J["left_elbow"]], [0, 0, fore], atol=1e-12)
-    np.testing.assert_allclose(
-        p[J["right_wrist"]] - p[J["right_elbow"]], [0, 0, fore], atol=1e-12
-    )
+    np.testing.assert_allclose(p[J["right_wrist"]] - p[J["right_elbow"]], [0, 0, fore], atol=1e-12)
     shin = s.bone_lengths_m[J["left_ankle"]]
     # a 90° knee flexion points the shin backwards (-Z)
     np.testing.assert_allclose(p[J["left_ankle"]] - p[J["left_knee"]], [0, 0, -shin], atol=1e-12)
@@ -98,7 +96,9 @@ def test_body_shape_scales_lengths() -> None:
     np.testing.assert_allclose(tall.bone_lengths_m, 1.1 * base.bone_lengths_m)
     assert tall.height_m() == pytest.approx(1.1 * base.height_m())
     legs = default_skeleton(BodyShape(leg_length=1.2))
-    assert legs.bone_lengths_m[J["left_knee"]] == pytest.approx(1.2 * base.bone_lengths_m[J["left_knee"]])
+    assert legs.bone_lengths_m[J["left_knee"]] == pytest.approx(
+        1.2 * base.bone_lengths_m[J["left_knee"]]
+    )
     assert legs.bone_lengths_m[J["spine"]] == pytest.approx(base.bone_lengths_m[J["spine"]])
     with pytest.raises(ValueError, match="height_scale"):
         BodyShape(height_scale=3.0)
@@ -121,7 +121,9 @@ def test_bone_lengths_preserved(seed: int) -> None:
     seg = np.linalg.norm(p[:, 1:] - p[:, list(PARENTS[1:])], axis=-1)
     np.testing.assert_allclose(seg, np.broadcast_to(s.bone_lengths_m[1:], seg.shape), atol=1e-12)
     # global rotations are rotations
-    np.testing.assert_allclose(g @ np.swapaxes(g, -1, -2), np.broadcast_to(np.eye(3), g.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        g @ np.swapaxes(g, -1, -2), np.broadcast_to(np.eye(3), g.shape), atol=1e-12
+    )
     np.testing.assert_allclose(np.linalg.det(g), 1.0, atol=1e-12)
 
 
@@ -139,9 +141,7 @@ def test_segment_transforms_move_rest_joints(seed: int) -> None:
 
 
 @settings(max_examples=50, deadline=None)
-@given(
-    st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.0, 3.1)
-)
+@given(st.floats(-1, 1), st.floats(-1, 1), st.floats(-1, 1), st.floats(0.0, 3.1))
 def test_rotvec_round_trip(x: float, y: float, z: float, angle: float) -> None:
     axis = np.array([x, y, z])
     if np.linalg.norm(axis) < 1e-3:

@@ -1,0 +1,41 @@
+"""``posetrack make-motions``: the built-in procedural motions, written as BVH."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from posetrack.mocap.procedural import PROCEDURAL_MOTIONS, ProceduralParams, write_procedural_set
+
+
+@click.command("make-motions")
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder to write <name>.bvh files into.",
+)
+@click.option("--seconds", type=click.FloatRange(0.1, 600.0), default=4.0, show_default=True)
+@click.option("--fps", type=click.FloatRange(1.0, 1000.0), default=120.0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--motion",
+    "names",
+    multiple=True,
+    type=click.Choice(list(PROCEDURAL_MOTIONS)),
+    help="Only these motions (repeatable) [default: all].",
+)
+def make_motions(
+    out_dir: Path, seconds: float, fps: float, seed: int, names: tuple[str, ...]
+) -> None:
+    """Write posetrack's procedural motions (walk, wave, squat, ...) as BVH files.
+
+    They are the built-in default when no motion capture is at hand: smooth joint-angle
+    curves on the default body, far less varied than real recordings.
+    """
+    files = write_procedural_set(
+        out_dir, ProceduralParams(fps=fps, seconds=seconds, seed=seed), names=names or None
+    )
+    click.echo(f"wrote {len(files)} motions to {out_dir}: {', '.join(f.stem for f in files)}")
