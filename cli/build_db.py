@@ -103,9 +103,9 @@ def db_info(db_path: Path, as_json: bool) -> None:
         return
     click.echo(f"{db_path}")
     click.echo(f"  poses                 {db.size} selected from {db.n_input_poses}")
-    click.echo(f"  threshold             {db.threshold_m:.4f} m")
-    click.echo(f"  coverage              {db.coverage_m:.4f} m (farthest input pose)")
-    click.echo(f"  smallest pair dist.   {dmin:.4f} m")
+    click.echo(f"  threshold             {db.threshold_m * 1e3:.3f} mm")
+    click.echo(f"  coverage              {db.coverage_m * 1e3:.3f} mm (farthest input pose)")
+    click.echo(f"  smallest pair dist.   {dmin * 1e3:.3f} mm")
     click.echo(f"  source motions        {len(files)}")
     click.echo(f"  input files hashed    {summary['inputs']}")
     click.echo(f"  made by               {prov.get('command')}")
