@@ -15,6 +15,7 @@ __all__ = [
     "InputFileError",
     "MocapFormatError",
     "PosetrackError",
+    "SequenceError",
     "SkeletonMapError",
 ]
 
@@ -68,6 +69,10 @@ class SkeletonMapError(InputFileError):
 
 class DatabaseError(InputFileError):
     """A pose-database file is missing, malformed or of an unknown schema."""
+
+
+class SequenceError(InputFileError):
+    """A benchmark sequence file is missing, malformed, truncated or of an unknown schema."""
 
 
 class ConfigError(PosetrackError):
