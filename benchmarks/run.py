@@ -96,15 +96,81 @@ def bench_build_db(train: Path, out_dir: Path) -> dict[str, Any]:
     return data
 
 
+def bench_synth(cmu: Path, out_dir: Path) -> dict[str, Any]:
+    """Synthesis speed at SR4000 resolution (176x144) on one core, after compilation."""
+    from posetrack.camera import camera_profile
+    from posetrack.mocap.load import load_motion
+    from posetrack.synth.scene import SceneParams
+    from posetrack.synth.sensor import sensor_profile
+    from posetrack.synth.synthesize import SynthParams, synthesize
+
+    motion = load_motion(cmu / "train/49/49_18.amc")
+    rows = []
+    old = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(old)})
+    try:
+        for cam_name in ("sr4000", "kinect1"):
+            cam = camera_profile(cam_name)
+            sensor = sensor_profile(cam_name)
+            # warm-up: numba compilation (cached on disk after the first run)
+            t0 = time.perf_counter()
+            synthesize(motion, cam, SynthParams(max_seconds=0.2), sensor, SceneParams(), name="w")
+            warm = time.perf_counter() - t0
+            runs = []
+            frames = 0
+            for _ in range(3):
+                t0 = time.perf_counter()
+                seq = synthesize(motion, cam, SynthParams(), sensor, SceneParams(), name="b")
+                runs.append(time.perf_counter() - t0)
+                frames = int(seq.frame_times_s.shape[0])
+            best = min(runs)
+            rows.append(
+                {
+                    "camera": cam_name,
+                    "resolution": [cam.width, cam.height],
+                    "frames": frames,
+                    "best_s": best,
+                    "frames_per_s": frames / best,
+                    "warmup_s_incl_compile": warm,
+                }
+            )
+    finally:
+        os.sched_setaffinity(0, old)
+    sr = rows[0]["frames_per_s"]
+    data = {
+        "benchmark": "synth",
+        "motion": "train/49/49_18.amc (balance, 9.2 s)",
+        "cores": 1,
+        "note": "synthesize() only (resampling, placement, skinning, rasterising, sensor "
+        "effects, mocap-ring marker visibility); motion reading and file writing excluded",
+        "rows": rows,
+        "target_frames_per_s_at_176x144": 200.0,
+        "target_met": bool(sr >= 200.0),
+        "machine": _machine(),
+    }
+    _write(out_dir, "synth", data)
+    return data
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", type=Path, default=Path("results/bench"))
-    ap.add_argument("--only", choices=["build-db"], default=None)
+    ap.add_argument("--only", choices=["build-db", "synth"], default=None)
     args = ap.parse_args(argv)
     root = cmu_root()
     if root is None:
         print("bench: CMU data not found (set POSETRACK_DATA); nothing measured", file=sys.stderr)
         return 1
+    if args.only in (None, "synth"):
+        syn = bench_synth(root, args.out)
+        for row in syn["rows"]:
+            print(
+                f"synth {row['camera']} {row['resolution'][0]}x{row['resolution'][1]}: "
+                f"{row['frames_per_s']:.0f} frames/s on one core"
+            )
+        print(f"  target >= 200 frames/s at 176x144: {'met' if syn['target_met'] else 'NOT met'}")
+    if args.only not in (None, "build-db"):
+        return 0
     res = bench_build_db(root / "train", args.out)
     print(
         f"build-db: {res['input_poses']} poses in {res['command_wall_s']:.1f} s "

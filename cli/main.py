@@ -38,13 +38,14 @@ def cli() -> None:
 
 def _register() -> None:
     # one module per subcommand; imported here so that `posetrack --help` lists them all
-    from posetrack_cli import build_db, import_cmd, make_motions, model
+    from posetrack_cli import build_db, import_cmd, make_motions, model, synth
 
     cli.add_command(build_db.build_db)
     cli.add_command(build_db.db_info)
     cli.add_command(make_motions.make_motions)
     cli.add_command(model.model)
     cli.add_command(import_cmd.import_depth)
+    cli.add_command(synth.synth)
 
 
 _register()

@@ -20,6 +20,9 @@ from typing import Any, TypeVar
 from posetrack.body.ik import IKParams
 from posetrack.body.skeleton import BodyShape
 from posetrack.errors import ConfigError
+from posetrack.synth.scene import SceneParams
+from posetrack.synth.sensor import SensorParams
+from posetrack.synth.synthesize import SynthParams
 
 __all__ = [
     "Config",
@@ -62,11 +65,20 @@ class DatabaseParams:
 
 @dataclass(frozen=True)
 class Config:
-    """All stages' parameters."""
+    """All stages' parameters.
+
+    ``sensor`` holds overrides of the camera's sensor profile (field name → value), since
+    the defaults depend on the camera; ``synth_keys`` names the ``[synth]`` keys the file
+    gave, so that a suite keeps its per-sequence settings for the others.
+    """
 
     model: BodyShape = field(default_factory=BodyShape)
     ik: IKParams = field(default_factory=IKParams)
     database: DatabaseParams = field(default_factory=DatabaseParams)
+    synth: SynthParams = field(default_factory=SynthParams)
+    scene: SceneParams = field(default_factory=SceneParams)
+    sensor: dict[str, Any] = field(default_factory=dict)
+    synth_keys: tuple[str, ...] = ()
 
 
 def _field_types(cls: type) -> dict[str, Any]:
@@ -117,7 +129,10 @@ def params_from_mapping(
             raise ConfigError(f"{where}: {k} = {v!r} is not of type {types_[k]}")
     start = base if base is not None else cls()
     try:
-        values = {k: (float(v) if types_[k] is float else v) for k, v in mapping.items()}
+        values = {
+            k: (float(v) if types_[k] is float else tuple(v) if isinstance(v, list) else v)
+            for k, v in mapping.items()
+        }
         return dataclasses.replace(start, **values)  # type: ignore[type-var]
     except (ValueError, TypeError) as exc:
         raise ConfigError(f"{where}: {exc}") from exc
@@ -134,7 +149,7 @@ def load_config(path: str | Path | None) -> Config:
         raise ConfigError(f"{p}: no such configuration file") from exc
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{p}: not valid TOML: {exc}") from exc
-    sections = {f.name: f for f in fields(Config)}
+    sections = {f.name: f for f in fields(Config) if f.name != "synth_keys"}
     unknown = sorted(set(data) - set(sections))
     if unknown:
         raise ConfigError(
@@ -146,8 +161,15 @@ def load_config(path: str | Path | None) -> Config:
             sub = data[name]
             if not isinstance(sub, dict):
                 raise ConfigError(f"{p}: [{name}] must be a table")
+            if name == "sensor":
+                # validated against the sensor model now, applied to the camera's profile
+                params_from_mapping(SensorParams, sub, where=f"{p} [sensor]")
+                kwargs[name] = dict(sub)
+                continue
             typ = typing.get_type_hints(Config)[name]
             kwargs[name] = params_from_mapping(typ, sub, where=f"{p} [{name}]")
+    if "synth" in data:
+        kwargs["synth_keys"] = tuple(sorted(data["synth"]))
     return Config(**kwargs)
 
 

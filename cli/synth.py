@@ -1,0 +1,98 @@
+"""``posetrack synth``: render benchmark sequences with a simulated depth camera."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import click
+from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
+from posetrack_cli.progress import ClickProgress
+
+from posetrack.camera import CAMERA_PROFILES, camera_profile
+from posetrack.io.depth_import import read_intrinsics
+from posetrack.paths import cmu_root
+from posetrack.synth.run import jobs_for_motions, jobs_for_suite, render_jobs
+from posetrack.synth.suites import SUITES
+
+
+@click.command("synth")
+@click.argument("motions", nargs=-1, type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for the sequence files (<name>.h5) and suite.json.",
+)
+@click.option("--suite", type=click.Choice(list(SUITES)), default=None, help="Render a suite.")
+@click.option(
+    "--camera",
+    type=click.Choice(sorted(CAMERA_PROFILES)),
+    default="sr4000",
+    show_default=True,
+    help="Camera profile for MOTIONS.",
+)
+@click.option(
+    "--intrinsics",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="Intrinsics JSON (as for `posetrack import`) instead of a profile.",
+)
+@click.option("--seed", type=int, default=None, help="Seed of all randomness [default 0].")
+@click.option("--heading-deg", type=float, default=None, help="Actor heading, ±45° [0].")
+@click.option("--max-seconds", type=float, default=None, help="Render at most this much.")
+@click.option("--actor-height-scale", type=float, default=None, help="[1.05]")
+@click.option("--actor-girth-scale", type=float, default=None, help="[1.10]")
+@config_option
+@quiet_option
+def synth(
+    motions: tuple[Path, ...],
+    out_dir: Path,
+    suite: str | None,
+    camera: str,
+    intrinsics: Path | None,
+    seed: int | None,
+    heading_deg: float | None,
+    max_seconds: float | None,
+    actor_height_scale: float | None,
+    actor_girth_scale: float | None,
+    config_path: Path | None,
+    quiet: bool,
+) -> None:
+    """Render depth sequences of MOTIONS (or of a --suite) with a simulated ToF camera.
+
+    Each sequence holds the depth frames, the background, the camera and the ground
+    truth (markers, joints, θ); see datasets/FORMAT.md and datasets/SUITES.md.
+    """
+    if bool(motions) == bool(suite):
+        raise click.UsageError("give either MOTION files or --suite, not both or neither")
+    cfg = load_cli_config(config_path)
+    flags = {
+        "seed": seed,
+        "heading_deg": heading_deg,
+        "max_seconds": max_seconds,
+        "actor_height_scale": actor_height_scale,
+        "actor_girth_scale": actor_girth_scale,
+    }
+    given = {k: v for k, v in flags.items() if v is not None}
+    params = dataclasses.replace(cfg.synth, **given)
+    if suite is not None:
+        file_keys = {f.name for f in dataclasses.fields(params)} & set(cfg.synth_keys)
+        overrides = {k: getattr(params, k) for k in file_keys | set(given)}
+        overrides.pop("seed", None)
+        jobs = jobs_for_suite(suite, params.seed, cmu_root(), overrides=overrides)
+    else:
+        cam = read_intrinsics(intrinsics) if intrinsics is not None else camera_profile(camera)
+        jobs = jobs_for_motions(motions, cam, params)
+    with ClickProgress(enabled=not quiet) as bar:
+        files = render_jobs(
+            jobs,
+            out_dir,
+            scene=cfg.scene,
+            sensor_overrides=cfg.sensor,
+            command=command_line(),
+            progress=bar,
+            suite=suite,
+        )
+    click.echo(f"wrote {len(files)} sequences to {out_dir} (manifest: {out_dir / 'suite.json'})")
