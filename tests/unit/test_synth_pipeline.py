@@ -233,3 +233,14 @@ def test_cli_synth_motion_files(runner: CliRunner, tmp_path: Path) -> None:
         cli, ["synth", str(mot / "kick.bvh"), "--out", str(out), "--heading-deg", "80"]
     )
     assert r.exit_code == 2 and "heading_deg must be within" in r.output
+
+
+def test_cli_synth_same_seed_same_bytes(runner: CliRunner, tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    args = ["synth", "--suite", "procedural", "--out", str(out), "--seed", "5", "-q"]
+    assert runner.invoke(cli, args).exit_code == 0
+    first = {p.name: p.read_bytes() for p in out.glob("*.h5")}
+    assert runner.invoke(cli, args).exit_code == 0
+    assert {p.name: p.read_bytes() for p in out.glob("*.h5")} == first
+    assert runner.invoke(cli, [*args[:-3], "--seed", "6", "-q"]).exit_code == 0
+    assert (out / "p_walk_sr4000.h5").read_bytes() != first["p_walk_sr4000.h5"]
