@@ -1,0 +1,453 @@
+"""Preparation of one depth frame: foreground, contour deletion, median, point cloud.
+
+Paper §2, "Depth data": the distance image is turned into a metric point cloud, the
+static prerecorded background is subtracted, contour pixels are deleted to remove mixed
+("flying") pixels, and a 3×3 median filter reduces the noise.  SPEC "Preparation".
+
+Steps (:func:`prepare`), all at the input resolution
+----------------------------------------------------
+1. **Valid pixels.**  A depth that is not finite (NaN, ±inf) or not > 0 is *no return*.
+   The same holds for the background.
+2. **Foreground.**  A valid pixel is foreground when it is nearer than the background by
+   *strictly* more than ``margin_m``: ``d < b − margin_m`` (``d``, ``b`` in the file's
+   depth kind, i.e. along the pixel's ray for radial depth).  A pixel exactly at the
+   margin is **not** foreground.  Where the background has no return, any valid depth
+   ``d < max_range_m`` is foreground.  A pixel without a return is never foreground.
+3. **Contour deletion** (``erode``).  One-pixel binary erosion of the foreground mask: a
+   foreground pixel survives when none of its neighbours is a non-foreground pixel
+   (background *or* hole).  The neighbourhood is the **8-neighbourhood** by default
+   (``erosion_connectivity = 8``: the 3×3 window, the same window in which a
+   time-of-flight pixel straddling an edge mixes two surfaces), or the 4-neighbourhood.
+   Neighbours outside the image are ignored: the image border is not a depth edge, so a
+   body cut by the border keeps its border pixels.
+4. **Depth kind.**  Radial distances become z depths, ``z = r / ‖((u − cx)/fx,
+   (v − cy)/fy, 1)‖``, so that everything below works on z, which is the same along
+   neighbouring rays of a fronto-parallel surface.
+5. **Median** (``median``).  Each remaining pixel's z becomes the median of the z values of
+   the *remaining* pixels (after step 3) of its 3×3 window, itself included: background
+   pixels, holes and deleted contour pixels are not mixed in.  An even count takes the
+   mean of the two middle values.
+6. **Half resolution** (``resolution = "half"``).  Each 2×2 block of the full-resolution
+   result becomes one pixel of the camera ``Camera.scaled(0.5)`` (an odd last row or column
+   is dropped first).  The block is foreground when at least ``half_min_pixels`` of its
+   four pixels remain after step 5; its z is the *lower median* of their z values (for
+   4 values the 2nd smallest, for 2 the smaller): always a value that was measured, never
+   an average of a near and a far surface.  Its ray is the half camera's ray of the block,
+   which passes through the centre of the 2×2 block.
+7. **Cloud.**  Back-projection ``p_cam = z · ((u − cx)/fx, (v − cy)/fy, 1)`` with the
+   output camera, then the tracker world frame ``W`` (:mod:`posetrack.tracking.frames`):
+   ``p_W = (x, −y, −z)``.  With ``cloud_scale ≠ 1`` (paper Fig. 7: an actor of other
+   proportions is scaled to roughly fit the model), ``cloud_w`` is scaled about its
+   centroid, ``c + s·(p − c)``, which leaves the centroid in place; ``points_cam`` stays
+   the measured geometry.
+
+Bad frames
+----------
+:func:`prepare` never raises on bad depth *values*: NaN and inf count as no return, and a
+frame without foreground (empty, all background, all NaN) gives an empty cloud (N = 0,
+``centroid_w`` all NaN).  A frame with a handful of points gives a small N; deciding
+whether that is enough is the tracker's business.  Wrong array *shapes* are programming
+errors (``ValueError``).
+
+The work is done by numba kernels, one pass over the image per step (the median sorts
+each window with a branch-free network), compiled once and cached on disk
+(``cache=True``): about 0.2 ms per 176×144 SR4000 frame on one core, at full and at half
+resolution alike (half resolution still prepares the full image, then reduces it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Literal
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from posetrack.camera import Camera
+from posetrack.errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+BoolArray = NDArray[np.bool_]
+Resolution = Literal["full", "half"]
+
+__all__ = ["PrepParams", "PreparedFrame", "Resolution", "prepare"]
+
+
+@dataclass(frozen=True)
+class PrepParams:
+    """Parameters of the preparation stage (module docstring for the steps).
+
+    Attributes
+    ----------
+    margin_m : float
+        Foreground margin, metres (>= 0): a pixel is foreground when its depth is
+        nearer than the background by strictly more than this (0.10 m).
+    max_range_m : float
+        Where the background has no return, a valid depth below this, metres (> 0), is
+        foreground (6.0 m; ``inf`` allowed).
+    erode : bool
+        Delete the contour pixels of the foreground mask (one-pixel erosion).
+    erosion_connectivity : int
+        Neighbourhood of the erosion: 8 (the 3×3 window, default) or 4.
+    median : bool
+        3×3 median filter of the remaining pixels' depths.
+    resolution : {"full", "half"}
+        Output resolution: the input's, or half of it (2×2 blocks → one pixel).
+    half_min_pixels : int
+        At half resolution, a block is foreground when at least this many of its four
+        pixels are, in [1, 4] (2).
+    cloud_scale : float
+        Scale factor of the cloud about its centroid (paper Fig. 7), dimensionless (> 0,
+        default 1.0 = no scaling).
+    """
+
+    margin_m: float = 0.10
+    max_range_m: float = 6.0
+    erode: bool = True
+    erosion_connectivity: int = 8
+    median: bool = True
+    resolution: Resolution = "full"
+    half_min_pixels: int = 2
+    cloud_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("erode", "median"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"prepare.{name} must be true or false")
+        for name in ("margin_m", "max_range_m", "cloud_scale"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ConfigError(f"prepare.{name} must be a number, got {value!r}")
+        for name in ("erosion_connectivity", "half_min_pixels"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ConfigError(f"prepare.{name} must be an integer, got {value!r}")
+        if not (math.isfinite(self.margin_m) and self.margin_m >= 0.0):
+            raise ConfigError(f"prepare.margin_m must be finite and >= 0, got {self.margin_m}")
+        if not self.max_range_m > 0.0:  # NaN fails too; inf is allowed
+            raise ConfigError(f"prepare.max_range_m must be > 0, got {self.max_range_m}")
+        if self.erosion_connectivity not in (4, 8):
+            raise ConfigError(
+                f"prepare.erosion_connectivity must be 4 or 8, got {self.erosion_connectivity}"
+            )
+        if self.resolution not in ("full", "half"):
+            raise ConfigError(
+                f"prepare.resolution must be 'full' or 'half', got {self.resolution!r}"
+            )
+        if not 1 <= self.half_min_pixels <= 4:
+            raise ConfigError(
+                f"prepare.half_min_pixels must be in [1, 4], got {self.half_min_pixels}"
+            )
+        if not (math.isfinite(self.cloud_scale) and self.cloud_scale > 0.0):
+            raise ConfigError(f"prepare.cloud_scale must be finite and > 0, got {self.cloud_scale}")
+
+
+@dataclass(frozen=True, eq=False)
+class PreparedFrame:
+    """One prepared depth frame.
+
+    Attributes
+    ----------
+    camera : Camera
+        The camera of the output image (``Camera.scaled(0.5)`` at half resolution); its
+        ``shape`` is ``(h, w)``.
+    mask : (h, w) bool
+        Foreground after contour deletion (and block reduction at half resolution).
+    points_cam : (h, w, 3) float64
+        Back-projected points, metres, camera frame (x right, y down, z forward), after
+        the median; (0, 0, 0) where ``mask`` is False.  Not scaled by ``cloud_scale``.
+    cloud_w : (N, 3) float64
+        The foreground points, metres, tracker world frame ``W`` (Y up, camera looking
+        along −Z), in row-major order of ``mask``; scaled about ``centroid_w`` by
+        ``cloud_scale``.
+    pixel_index : (N,) int64
+        Flat index ``v * w + u`` of each cloud point in the (h, w) image.
+    centroid_w : (3,) float64
+        Mean of ``cloud_w``, metres, frame ``W``; NaN when N = 0.
+    """
+
+    camera: Camera
+    mask: BoolArray
+    points_cam: FloatArray
+    cloud_w: FloatArray
+    pixel_index: IntArray
+    centroid_w: FloatArray
+
+    @property
+    def n_points(self) -> int:
+        """N, the number of cloud points."""
+        return int(self.cloud_w.shape[0])
+
+
+# ---------------------------------------------------------------------------------------
+# kernels
+
+
+@numba.njit(cache=True)
+def _foreground(
+    depth: FloatArray, background: FloatArray, margin: float, max_range: float
+) -> BoolArray:
+    """Step 2: ``d < b − margin`` (valid b) or ``d < max_range`` (no background)."""
+    h, w = depth.shape
+    fg = np.zeros((h, w), dtype=np.bool_)
+    for v in range(h):
+        for u in range(w):
+            d = depth[v, u]
+            if not (np.isfinite(d) and d > 0.0):
+                continue
+            b = background[v, u]
+            if np.isfinite(b) and b > 0.0:
+                fg[v, u] = d < b - margin
+            else:
+                fg[v, u] = d < max_range
+    return fg
+
+
+@numba.njit(cache=True)
+def _erode(fg: BoolArray, conn8: bool) -> BoolArray:
+    """Step 3: keep foreground pixels whose in-image neighbours are all foreground."""
+    h, w = fg.shape
+    out = np.zeros((h, w), dtype=np.bool_)
+    for v in range(h):
+        # clamping to the image makes an outside neighbour the pixel itself (ignored)
+        vm, vp = max(v - 1, 0), min(v + 1, h - 1)
+        for u in range(w):
+            if fg[v, u]:
+                um, up = max(u - 1, 0), min(u + 1, w - 1)
+                keep = fg[vm, u] and fg[vp, u] and fg[v, um] and fg[v, up]
+                if conn8:
+                    keep = keep and fg[vm, um] and fg[vm, up] and fg[vp, um] and fg[vp, up]
+                out[v, u] = keep
+    return out
+
+
+@numba.njit(cache=True)
+def _to_z(
+    depth: FloatArray,
+    mask: BoolArray,
+    radial: bool,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+) -> FloatArray:
+    """Step 4: z depth of the masked pixels (0 elsewhere)."""
+    h, w = depth.shape
+    z = np.zeros((h, w))
+    for v in range(h):
+        y = (v - cy) / fy
+        for u in range(w):
+            if mask[v, u]:
+                if radial:
+                    x = (u - cx) / fx
+                    z[v, u] = depth[v, u] / np.sqrt(x * x + y * y + 1.0)
+                else:
+                    z[v, u] = depth[v, u]
+    return z
+
+
+@numba.njit(cache=True)
+def _median3(z: FloatArray, mask: BoolArray) -> FloatArray:
+    """Step 5: median of the masked z values of each masked pixel's 3×3 window."""
+    h, w = z.shape
+    out = np.zeros((h, w))
+    buf = np.empty(9)
+    for v in range(h):
+        for u in range(w):
+            if not mask[v, u]:
+                continue
+            # the window's masked values, +inf for the others (outside, unmasked) ...
+            n = 0
+            k = 0
+            for vv in range(v - 1, v + 2):
+                for uu in range(u - 1, u + 2):
+                    if 0 <= vv < h and 0 <= uu < w and mask[vv, uu]:
+                        buf[k] = z[vv, uu]
+                        n += 1
+                    else:
+                        buf[k] = np.inf
+                    k += 1
+            # ... sorted by an odd-even transposition network (9 rounds sort 9 values;
+            # branch-free min/max), so the n masked values come first, in order
+            for r in range(9):
+                for i in range(r % 2, 8, 2):
+                    a = buf[i]
+                    b = buf[i + 1]
+                    buf[i] = min(a, b)
+                    buf[i + 1] = max(a, b)
+            if n % 2 == 1:
+                out[v, u] = buf[n // 2]
+            else:
+                out[v, u] = 0.5 * (buf[n // 2 - 1] + buf[n // 2])
+    return out
+
+
+@numba.njit(cache=True)
+def _half(z: FloatArray, mask: BoolArray, min_pixels: int) -> tuple[FloatArray, BoolArray]:
+    """Step 6: 2×2 blocks → lower median of the masked z values (``min_pixels`` needed)."""
+    h2, w2 = z.shape[0] // 2, z.shape[1] // 2
+    zo = np.zeros((h2, w2))
+    mo = np.zeros((h2, w2), dtype=np.bool_)
+    buf = np.empty(4)
+    for i in range(h2):
+        for j in range(w2):
+            n = 0
+            for v in range(2 * i, 2 * i + 2):
+                for u in range(2 * j, 2 * j + 2):
+                    if mask[v, u]:
+                        x = z[v, u]
+                        k = n
+                        while k > 0 and buf[k - 1] > x:
+                            buf[k] = buf[k - 1]
+                            k -= 1
+                        buf[k] = x
+                        n += 1
+            if n >= min_pixels:
+                mo[i, j] = True
+                zo[i, j] = buf[(n - 1) // 2]
+    return zo, mo
+
+
+@numba.njit(cache=True)
+def _cloud(
+    z: FloatArray,
+    mask: BoolArray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    scale: float,
+) -> tuple[FloatArray, FloatArray, IntArray, FloatArray]:
+    """Step 7: ``points_cam`` (h, w, 3), ``cloud_w`` (N, 3), pixel index (N,), centroid."""
+    h, w = z.shape
+    n = 0
+    for v in range(h):
+        for u in range(w):
+            if mask[v, u]:
+                n += 1
+    pts = np.zeros((h, w, 3))
+    cloud = np.empty((n, 3))
+    index = np.empty(n, dtype=np.int64)
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    k = 0
+    for v in range(h):
+        ry = (v - cy) / fy
+        for u in range(w):
+            if mask[v, u]:
+                zz = z[v, u]
+                x = (u - cx) / fx * zz
+                y = ry * zz
+                pts[v, u, 0] = x
+                pts[v, u, 1] = y
+                pts[v, u, 2] = zz
+                cloud[k, 0] = x
+                cloud[k, 1] = -y
+                cloud[k, 2] = -zz
+                index[k] = v * w + u
+                sx += x
+                sy -= y
+                sz -= zz
+                k += 1
+    centroid = np.full(3, np.nan)
+    if n > 0:
+        centroid[0] = sx / n
+        centroid[1] = sy / n
+        centroid[2] = sz / n
+        if scale != 1.0:
+            for k in range(n):
+                for a in range(3):
+                    cloud[k, a] = centroid[a] + scale * (cloud[k, a] - centroid[a])
+    return pts, cloud, index, centroid
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def _half_camera(camera: Camera) -> Camera:
+    """``Camera.scaled(0.5)`` of the camera cropped to even width and height."""
+    w2, h2 = camera.width // 2, camera.height // 2
+    if w2 < 1 or h2 < 1:
+        raise ValueError(f"a {camera.width}x{camera.height} image has no half resolution")
+    even = camera
+    if (2 * w2, 2 * h2) != (camera.width, camera.height):
+        even = replace(camera, width=2 * w2, height=2 * h2)
+    return even.scaled(0.5)
+
+
+def prepare(
+    depth_m: NDArray[np.floating],
+    background_m: NDArray[np.floating],
+    camera: Camera,
+    params: PrepParams | None = None,
+) -> PreparedFrame:
+    """Foreground, contour deletion, median and point cloud of one depth frame.
+
+    Parameters
+    ----------
+    depth_m : (H, W) float
+        The depth frame, metres, in ``camera.depth_kind``; 0 (or NaN, inf, negative) =
+        no return.  float32 or float64; computed in float64.
+    background_m : (H, W) float
+        The scene without the actor, metres, same depth kind; 0 (or NaN ...) = no return.
+    camera : Camera
+        Intrinsics and depth kind of the frame, ``camera.shape == (H, W)``.
+    params : PrepParams, optional
+        Defaults: ``PrepParams()``.
+
+    Returns
+    -------
+    PreparedFrame
+        At full resolution ``(h, w) = (H, W)``; at half resolution ``(H // 2, W // 2)``.
+        N may be 0 (module docstring, "Bad frames").
+
+    Raises
+    ------
+    ValueError
+        When the shapes of ``depth_m`` or ``background_m`` are not ``camera.shape``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from posetrack.camera import Camera
+    >>> cam = Camera(5, 5, 10.0, 10.0, 2.0, 2.0, 30.0, "z")
+    >>> bg = np.full((5, 5), 3.0)
+    >>> d = bg.copy()
+    >>> d[1:4, 1:4] = 2.0
+    >>> out = prepare(d, bg, cam)
+    >>> out.mask.sum(), out.cloud_w[0].tolist()
+    (np.int64(1), [0.0, -0.0, -2.0])
+    """
+    prm = params if params is not None else PrepParams()
+    d = np.ascontiguousarray(depth_m, dtype=np.float64)
+    b = np.ascontiguousarray(background_m, dtype=np.float64)
+    if d.shape != camera.shape:
+        raise ValueError(f"depth image shape {d.shape} is not the camera's {camera.shape}")
+    if b.shape != camera.shape:
+        raise ValueError(f"background shape {b.shape} is not the camera's {camera.shape}")
+
+    mask = _foreground(d, b, float(prm.margin_m), float(prm.max_range_m))
+    if prm.erode:
+        mask = _erode(mask, prm.erosion_connectivity == 8)
+    z = _to_z(d, mask, camera.depth_kind == "radial", camera.fx, camera.fy, camera.cx, camera.cy)
+    if prm.median:
+        z = _median3(z, mask)
+    out_cam = camera
+    if prm.resolution == "half":
+        out_cam = _half_camera(camera)
+        z, mask = _half(z, mask, prm.half_min_pixels)
+    pts, cloud, index, centroid = _cloud(
+        z, mask, out_cam.fx, out_cam.fy, out_cam.cx, out_cam.cy, float(prm.cloud_scale)
+    )
+    return PreparedFrame(
+        camera=out_cam,
+        mask=mask,
+        points_cam=pts,
+        cloud_w=cloud,
+        pixel_index=index,
+        centroid_w=centroid,
+    )

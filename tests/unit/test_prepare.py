@@ -1,0 +1,412 @@
+"""Preparation of a depth frame: foreground, contours, median, cloud (SPEC "Preparation")."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy import ndimage
+
+from posetrack.camera import Camera, camera_profile, radial_to_z, z_to_radial
+from posetrack.errors import ConfigError
+from posetrack.mocap.procedural import ProceduralParams
+from posetrack.synth.scene import SceneParams
+from posetrack.synth.sensor import SensorParams, sensor_profile
+from posetrack.synth.suites import procedural_as_motion
+from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking.frames import cam_to_world
+from posetrack.tracking.prepare import PreparedFrame, PrepParams, Resolution, prepare
+
+RAW = PrepParams(erode=False, median=False)
+
+
+def _cam(w: int, h: int, kind: str = "z") -> Camera:
+    return Camera(w, h, 10.0, 10.0, (w - 1) / 2, (h - 1) / 2, 30.0, kind)  # type: ignore[arg-type]
+
+
+# --- parameters -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"margin_m": -0.1},
+        {"margin_m": float("nan")},
+        {"max_range_m": 0.0},
+        {"erosion_connectivity": 6},
+        {"erode": 1},
+        {"median": "yes"},
+        {"resolution": "quarter"},
+        {"half_min_pixels": 0},
+        {"half_min_pixels": 5},
+        {"cloud_scale": 0.0},
+        {"cloud_scale": float("inf")},
+    ],
+)
+def test_bad_params_raise_config_error(kwargs: dict[str, object]) -> None:
+    with pytest.raises(ConfigError):
+        PrepParams(**kwargs)  # type: ignore[arg-type]
+
+
+def test_default_params() -> None:
+    p = PrepParams()
+    assert (p.margin_m, p.erode, p.erosion_connectivity, p.median, p.resolution) == (
+        0.10,
+        True,
+        8,
+        True,
+        "full",
+    )
+    assert p.cloud_scale == 1.0
+
+
+# --- foreground -------------------------------------------------------------------------
+
+
+def test_foreground_margin_holes_and_missing_background() -> None:
+    # background 2.5 m, margin 0.25 m (both exact in binary): foreground iff d < 2.25
+    cam = _cam(4, 3)
+    bg = np.array(
+        [
+            [2.5, 2.5, 2.5, 2.5],
+            [2.5, 2.5, 2.5, 2.5],
+            [0.0, 0.0, 0.0, np.nan],
+        ]
+    )
+    d = np.array(
+        [
+            [2.25, 2.2, 2.5, 2.4],  # exactly at the margin: not foreground
+            [0.0, np.nan, np.inf, -1.0],  # no return is never foreground
+            [4.0, 7.0, 0.0, 3.0],  # no background: d < max_range (6 m)
+        ]
+    )
+    out = prepare(d, bg, cam, dataclasses.replace(RAW, margin_m=0.25))
+    expected = np.array(
+        [
+            [False, True, False, False],
+            [False, False, False, False],
+            [True, False, False, True],
+        ]
+    )
+    np.testing.assert_array_equal(out.mask, expected)
+    assert out.n_points == 3
+
+
+def test_default_margin_exact_value_is_not_foreground() -> None:
+    cam = _cam(2, 1)
+    bg = np.full((1, 2), 3.0)
+    d = np.array([[3.0 - 0.1, 3.0 - 0.1 - 1e-9]])
+    out = prepare(d, bg, cam, RAW)
+    assert out.mask.tolist() == [[False, True]]
+
+
+# --- contour deletion -------------------------------------------------------------------
+
+
+def _block_minus_corner() -> tuple[np.ndarray, np.ndarray]:
+    """A 7×7 frame: a 5×5 foreground block (rows/cols 1–5) without its corner (5, 5)."""
+    bg = np.full((7, 7), 3.0)
+    d = bg.copy()
+    d[1:6, 1:6] = 2.0
+    d[5, 5] = 3.0
+    return d, bg
+
+
+def test_erosion_8_neighbourhood_by_hand() -> None:
+    d, bg = _block_minus_corner()
+    out = prepare(d, bg, _cam(7, 7), PrepParams(median=False))
+    expected = np.zeros((7, 7), dtype=bool)
+    expected[2:5, 2:5] = True
+    expected[4, 4] = False  # its diagonal neighbour (5, 5) is background
+    np.testing.assert_array_equal(out.mask, expected)
+
+
+def test_erosion_4_neighbourhood_by_hand() -> None:
+    d, bg = _block_minus_corner()
+    out = prepare(d, bg, _cam(7, 7), PrepParams(median=False, erosion_connectivity=4))
+    expected = np.zeros((7, 7), dtype=bool)
+    expected[2:5, 2:5] = True  # (4, 4) has only a diagonal background neighbour
+    np.testing.assert_array_equal(out.mask, expected)
+
+
+def test_erosion_off_keeps_the_contour() -> None:
+    d, bg = _block_minus_corner()
+    out = prepare(d, bg, _cam(7, 7), PrepParams(erode=False, median=False))
+    np.testing.assert_array_equal(out.mask, d < 2.5)
+
+
+def test_erosion_ignores_the_image_border_and_cuts_around_holes() -> None:
+    cam = _cam(5, 4)
+    bg = np.full((4, 5), 3.0)
+    d = np.full((4, 5), 2.0)
+    full = prepare(d, bg, cam, PrepParams(median=False))
+    assert full.mask.all()  # the border is not a depth edge
+    d[0, 4] = 0.0  # a hole in the corner
+    out = prepare(d, bg, cam, PrepParams(median=False))
+    expected = np.ones((4, 5), dtype=bool)
+    expected[0:2, 3:5] = False  # the hole and its 3 in-image neighbours
+    np.testing.assert_array_equal(out.mask, expected)
+
+
+# --- median -----------------------------------------------------------------------------
+
+
+def test_median_of_a_window_with_an_outlier() -> None:
+    cam = _cam(3, 3)
+    bg = np.full((3, 3), 8.0)
+    d = np.array(
+        [
+            [2.00, 2.10, 2.05],
+            [1.95, 5.00, 2.02],  # the centre is an outlier
+            [1.98, 2.03, 2.01],
+        ]
+    )
+    out = prepare(d, bg, cam, PrepParams(erode=False))
+    z = out.points_cam[..., 2]
+    # centre: sorted 1.95 1.98 2.00 2.01 [2.02] 2.03 2.05 2.10 5.00
+    assert z[1, 1] == pytest.approx(2.02, abs=1e-12)
+    # corner (0, 0): {2.00, 2.10, 1.95, 5.00}, even count: mean of 2.00 and 2.10
+    assert z[0, 0] == pytest.approx(2.05, abs=1e-12)
+    # edge (0, 1): {2.00, 2.10, 2.05, 1.95, 5.00, 2.02} → mean of 2.02 and 2.05
+    assert z[0, 1] == pytest.approx(2.035, abs=1e-12)
+
+
+def test_median_ignores_background_and_holes() -> None:
+    cam = _cam(3, 3)
+    bg = np.full((3, 3), 3.0)
+    d = np.array(
+        [
+            [2.0, 3.0, 0.0],  # background, hole
+            [2.2, 2.1, np.nan],  # NaN = hole
+            [3.0, 2.4, 2.3],  # background
+        ]
+    )
+    out = prepare(d, bg, cam, PrepParams(erode=False))
+    # centre window's foreground: 2.0, 2.2, 2.1, 2.4, 2.3 → 2.2
+    assert out.points_cam[1, 1, 2] == pytest.approx(2.2, abs=1e-12)
+    # (2, 2): 2.1, 2.4, 2.3 → 2.3 (the NaN and the background 3.0 are left out)
+    assert out.points_cam[2, 2, 2] == pytest.approx(2.3, abs=1e-12)
+    np.testing.assert_array_equal(out.points_cam[~out.mask], 0.0)
+
+
+def test_median_matches_numpy_on_random_windows() -> None:
+    rng = np.random.default_rng(3)
+    cam = _cam(12, 9)
+    bg = np.full((9, 12), 4.0)
+    d = rng.uniform(1.5, 3.5, size=(9, 12))
+    d[rng.random(d.shape) < 0.2] = 0.0
+    out = prepare(d, bg, cam, PrepParams(erode=False))
+    fg = d > 0
+    for v in range(9):
+        for u in range(12):
+            if fg[v, u]:
+                win = d[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
+                ref = np.median(win[win > 0])
+                assert out.points_cam[v, u, 2] == pytest.approx(ref, abs=1e-12)
+
+
+# --- back-projection --------------------------------------------------------------------
+
+
+def test_plane_as_z_and_as_radial_depth_give_the_same_cloud_in_w() -> None:
+    cam_z = dataclasses.replace(camera_profile("sr4000"), depth_kind="z")
+    cam_r = dataclasses.replace(cam_z, depth_kind="radial")
+    z = np.full(cam_z.shape, 2.0)
+    r = z_to_radial(z, cam_r)
+    bg = np.zeros(cam_z.shape)  # no background: everything within range is foreground
+    a = prepare(z, bg, cam_z)
+    b = prepare(r, bg, cam_r)
+    assert a.n_points == b.n_points == cam_z.width * cam_z.height
+    np.testing.assert_allclose(a.cloud_w, b.cloud_w, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(a.cloud_w[:, 2], -2.0, rtol=0, atol=1e-9)
+    # W: x right, y up, camera looking along −Z
+    above = b.points_cam[0, int(cam_r.cx)]  # top row, centre column
+    k = int(np.flatnonzero(b.pixel_index == int(cam_r.cx))[0])
+    assert above[1] < 0 and b.cloud_w[k, 1] > 0
+    right = int(np.flatnonzero(b.pixel_index == cam_r.width - 1)[0])
+    assert b.cloud_w[right, 0] > 0
+    # the same as the camera's own back-projection
+    ref = cam_to_world(a.points_cam.reshape(-1, 3))
+    np.testing.assert_allclose(a.cloud_w, ref, rtol=0, atol=1e-12)
+
+
+def test_cloud_order_pixel_index_and_centroid() -> None:
+    rng = np.random.default_rng(1)
+    cam = _cam(8, 6)
+    bg = np.full((6, 8), 4.0)
+    d = rng.uniform(2.0, 3.0, size=(6, 8))
+    d[rng.random(d.shape) < 0.3] = 4.0
+    out = prepare(d, bg, cam, RAW)
+    assert out.pixel_index.dtype == np.int64
+    assert np.all(np.diff(out.pixel_index) > 0)  # row-major order
+    np.testing.assert_array_equal(out.pixel_index, np.flatnonzero(out.mask))
+    np.testing.assert_allclose(
+        out.cloud_w, cam_to_world(out.points_cam.reshape(-1, 3)[out.pixel_index]), atol=0
+    )
+    np.testing.assert_allclose(out.centroid_w, out.cloud_w.mean(axis=0), atol=1e-12)
+
+
+def test_cloud_scale_about_the_centroid() -> None:
+    cam = _cam(9, 9)
+    bg = np.full((9, 9), 4.0)
+    d = np.linspace(2.0, 2.8, 81).reshape(9, 9)
+    a = prepare(d, bg, cam, RAW)
+    b = prepare(d, bg, cam, dataclasses.replace(RAW, cloud_scale=1.1))
+    np.testing.assert_allclose(b.centroid_w, a.centroid_w, atol=1e-12)
+    np.testing.assert_allclose(
+        b.cloud_w - b.centroid_w, 1.1 * (a.cloud_w - a.centroid_w), atol=1e-12
+    )
+    np.testing.assert_array_equal(b.points_cam, a.points_cam)  # measured, unscaled
+
+
+# --- half resolution --------------------------------------------------------------------
+
+
+def test_half_resolution_plane() -> None:
+    cam = camera_profile("sr4000")  # radial
+    z = np.full(cam.shape, 2.0)
+    r = z_to_radial(z, cam)
+    bg = np.full(cam.shape, 4.0)
+    full = prepare(r, bg, cam)
+    half = prepare(r, bg, cam, PrepParams(resolution="half"))
+    assert half.mask.shape == (72, 88) and half.points_cam.shape == (72, 88, 3)
+    assert half.camera == cam.scaled(0.5)
+    assert half.camera.fx == pytest.approx(cam.fx / 2)
+    assert half.camera.cx == pytest.approx((cam.cx + 0.5) / 2 - 0.5)
+    assert half.n_points == 72 * 88
+    np.testing.assert_allclose(half.cloud_w[:, 2], -2.0, rtol=0, atol=1e-9)
+    # each half pixel's x, y is the mean of its 2×2 block's (the block's centre ray)
+    blocks = full.points_cam.reshape(72, 2, 88, 2, 3).mean(axis=(1, 3))
+    np.testing.assert_allclose(half.points_cam, blocks, rtol=0, atol=1e-9)
+
+
+def test_half_resolution_block_rule_by_hand() -> None:
+    cam = _cam(4, 4)
+    bg = np.full((4, 4), 5.0)
+    d = np.array(
+        [
+            [2.0, 2.4, 3.0, 0.0],  # block (0, 0): 4 values → 2nd smallest, 2.2
+            [2.2, 2.6, 0.0, 5.0],  # block (0, 1): one value → below half_min_pixels
+            [2.5, 5.0, 2.9, 2.7],  # block (1, 0): 2.5 and 2.3 → the smaller
+            [0.0, 2.3, 2.8, 2.6],  # block (1, 1): 2.9 2.7 2.8 2.6 → 2.7
+        ]
+    )
+    out = prepare(d, bg, cam, dataclasses.replace(RAW, resolution="half"))
+    assert out.mask.tolist() == [[True, False], [True, True]]
+    z = out.points_cam[..., 2]
+    assert z[0, 0] == 2.2 and z[1, 0] == 2.3 and z[1, 1] == 2.7
+    one = prepare(d, bg, cam, dataclasses.replace(RAW, resolution="half", half_min_pixels=1))
+    assert one.mask.all() and one.points_cam[0, 1, 2] == 3.0
+
+
+def test_half_resolution_of_an_odd_image_drops_the_last_row_and_column() -> None:
+    cam = _cam(5, 7)
+    out = prepare(np.full((7, 5), 2.0), np.zeros((7, 5)), cam, PrepParams(resolution="half"))
+    assert out.camera.shape == (3, 2) and out.mask.shape == (3, 2)
+    assert out.camera == dataclasses.replace(cam, width=4, height=6).scaled(0.5)
+
+
+# --- bad frames -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("resolution", ["full", "half"])
+@pytest.mark.parametrize("kind", ["nan", "inf", "empty", "background"])
+def test_bad_frames_give_an_empty_cloud(kind: str, resolution: Resolution) -> None:
+    cam = camera_profile("sr4000")
+    bg = np.full(cam.shape, 3.0, dtype=np.float32)
+    d = {
+        "nan": np.full(cam.shape, np.nan, dtype=np.float32),
+        "inf": np.full(cam.shape, np.inf, dtype=np.float32),
+        "empty": np.zeros(cam.shape, dtype=np.float32),
+        "background": bg.copy(),
+    }[kind]
+    out = prepare(d, bg, cam, PrepParams(resolution=resolution))
+    assert isinstance(out, PreparedFrame)
+    assert out.n_points == 0
+    assert out.cloud_w.shape == (0, 3) and out.pixel_index.shape == (0,)
+    assert not out.mask.any() and np.isnan(out.centroid_w).all()
+
+
+def test_nan_pixels_inside_a_person_are_holes() -> None:
+    cam = _cam(7, 7)
+    bg = np.full((7, 7), 3.0)
+    d = np.full((7, 7), 2.0)
+    d[3, 3] = np.nan
+    out = prepare(d, bg, cam)
+    assert out.n_points == 49 - 9 and np.isfinite(out.cloud_w).all()
+
+
+def test_wrong_shapes_raise_value_error() -> None:
+    cam = _cam(4, 3)
+    with pytest.raises(ValueError, match="depth"):
+        prepare(np.zeros((4, 3)), np.zeros((3, 4)), cam)
+    with pytest.raises(ValueError, match="background"):
+        prepare(np.zeros((3, 4)), np.zeros((4, 3)), cam)
+
+
+# --- rendered sequences -----------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def wave_pair() -> tuple[Camera, np.ndarray, np.ndarray, np.ndarray]:
+    """The same 1 s wave at the SR4000, clean and with the SR4000 sensor effects."""
+    cam = camera_profile("sr4000")
+    motion = procedural_as_motion("wave", ProceduralParams(seconds=1.0))
+    sp = SynthParams(max_seconds=1.0)
+    clean = synthesize(motion, cam, sp, SensorParams().clean(), SceneParams(), name="wave")
+    noisy = synthesize(motion, cam, sp, sensor_profile("sr4000"), SceneParams(), name="wave")
+    assert clean.depth_m is not None and noisy.depth_m is not None
+    np.testing.assert_array_equal(clean.background_m, noisy.background_m)
+    return cam, clean.depth_m, noisy.depth_m, clean.background_m
+
+
+def test_rendered_clean_mask_is_the_person_minus_its_contour(
+    wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    cam, clean, _, bg = wave_pair
+    for k in range(0, clean.shape[0], 5):
+        d = clean[k].astype(np.float64)
+        person = (d > 0) & (d < bg - 0.1)
+        contourless = ndimage.binary_erosion(person, np.ones((3, 3)), border_value=1)
+        out = prepare(clean[k], bg, cam)
+        assert person.sum() > 1500
+        np.testing.assert_array_equal(out.mask, contourless)
+        # the clean person is smooth: the median changes z by millimetres only
+        zc = radial_to_z(d, cam)
+        dz = np.abs(out.points_cam[..., 2] - zc)[out.mask]
+        assert np.percentile(dz, 99) < 0.02
+
+
+def test_rendered_noisy_few_mixed_pixels_survive(
+    wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """Mixed pixels: measured more than 15 cm from the clean surface at their pixel.
+
+    Of the mixed pixels that pass the foreground test, about 8 % survive the erosion and
+    about 1.3 % the median too (0.4 % of the cloud); the rest of the mask covers 95 % of
+    the clean person minus its contour.
+    """
+    cam, clean, noisy, bg = wave_pair
+    n_mixed = n_surviving = n_cloud = 0
+    n_surviving_raw = 0
+    for k in range(clean.shape[0]):
+        c = clean[k].astype(np.float64)
+        n = noisy[k].astype(np.float64)
+        zc = radial_to_z(c, cam)
+        mixed = (np.abs(n - c) > 0.15) & (n > 0) & (n < bg - 0.1)
+        out = prepare(noisy[k], bg, cam)
+        raw = prepare(noisy[k], bg, cam, PrepParams(median=False))
+        bad = out.mask & (np.abs(out.points_cam[..., 2] - zc) > 0.15)
+        bad_raw = raw.mask & (np.abs(raw.points_cam[..., 2] - zc) > 0.15)
+        n_mixed += int(mixed.sum())
+        n_surviving += int(bad.sum())
+        n_surviving_raw += int(bad_raw.sum())
+        n_cloud += out.n_points
+        person = (c > 0) & (c < bg - 0.1)
+        ref = ndimage.binary_erosion(person, np.ones((3, 3)), border_value=1)
+        assert (out.mask & ref).sum() >= 0.9 * ref.sum()
+    assert n_mixed > 3000  # the sensor made plenty of them
+    assert n_surviving_raw < 0.15 * n_mixed  # erosion removes most
+    assert n_surviving < 0.03 * n_mixed  # the median most of the rest
+    assert n_surviving < 0.01 * n_cloud
