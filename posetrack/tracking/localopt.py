@@ -1,0 +1,682 @@
+"""Local pose optimisation (paper §3.1): fit the body model to the depth point cloud.
+
+Strategy
+--------
+From a start pose θ₀ (the previous frame's final pose, or a database pose), the vertices
+of the correspondence set C_χ are skinned, each is paired with its nearest cloud point,
+and θ is moved to bring them together: a robust, damped Gauss–Newton (Levenberg–Marquardt)
+iteration on
+
+    E(θ) = Σ_{i ∈ V} ρ_τ(‖v_i(θ) − y_i(θ)‖) + ½ (θ ⊖ θ₀)ᵀ Λ (θ ⊖ θ₀),
+
+where ``y_i(θ)`` is the cloud point nearest the skinned vertex ``v_i(θ)`` (re-found at
+every pose), ``V`` the vertices that face the camera and Λ a small prior.  Each iteration
+
+1. linearises with the analytic Jacobian ``J_i`` of the skinned vertices
+   (:meth:`posetrack.tracking.kinematics.SkinModel.skin_jacobian`), the correspondences
+   and the robust (IRLS) weights ``w_i`` of the current pose;
+2. solves the damped normal equations (42 × 42, Cholesky)
+   ``(H + Λ + μ·diag(H) + ε I) δ = −(g + Λ e)`` with ``H = Σ w_i J_iᵀ W_i J_i``,
+   ``g = Σ w_i J_iᵀ W_i r_i``, ``r_i = v_i − y_i`` and ``e = θ ⊖ θ₀`` (Marquardt's
+   scaling of the damping μ; ``ε`` keeps the matrix definite);
+3. applies the step with the joint limits (:meth:`SkinModel.apply_update`: the update
+   and clipping of :func:`posetrack.body.ik.apply_update`);
+4. skins the candidate, re-finds its correspondences (one kd-tree query) and accepts the
+   step only if E decreases; then ``μ ← μ · damping_decrease``, else the pose stays and
+   ``μ ← μ · damping_increase``.  The correspondences of an accepted candidate are
+   those of the next iteration, so an iteration costs one Jacobian, one 42 × 42 solve
+   and one kd-tree query.
+
+Step metric **[choice]**
+    ``W_i = α I + (1 − α) n_i n_iᵀ`` with the posed vertex normal ``n_i`` and
+    ``α = tangential_weight`` (0.05): mostly point-to-plane.  A nearest-point residual
+    of a surface that slides along itself is mostly tangential and carries no
+    information; weighting the normal component converges in a few iterations where the
+    point-to-point step (``α = 1``) needs many.  The accepted cost stays the true
+    point-to-point distance.
+Robust cost **[choice]**
+    ``ρ_τ`` is the Huber function (quadratic up to ``huber_m`` = 2 cm, linear beyond)
+    truncated at the cut-off ``τ``: a correspondence farther than ``τ`` costs the
+    constant ``ρ(τ)`` and has no gradient (it is dropped from the normal equations), so
+    moving a vertex away from the cloud never lowers the cost.  ``τ`` shrinks linearly
+    over the iterations from ``max_corr_start_m`` (15 cm, so that a limb that is off by
+    10 cm still finds its points) to ``max_corr_end_m`` (5 cm); within one iteration
+    both poses compared use the same ``τ``.  The Huber part lets the pairs beyond 2 cm
+    pull with a bounded force, so that a few wrong pairings (an arm in front of the
+    torso) do not dominate.
+Visibility **[choice]**
+    The camera sees only the front of the body; a vertex on the back has no true
+    correspondence, and its nearest cloud point lies on the front surface, which would
+    pull the model into the cloud.  Only vertices whose posed normal faces the camera are
+    used: ``n̂ · (c − v) > facing_min_cos · ‖c − v‖`` with the camera centre ``c`` at the
+    origin of ``W`` (:mod:`posetrack.tracking.frames`) and ``facing_min_cos = 0``.  The
+    posed normal is the rest normal turned by the dominant bone's rotation.  The mask is
+    taken at the pose being linearised and used on both sides of the acceptance test, so
+    that the costs stay comparable; only the vertices of the two masks are queried.
+    Vertices occluded by another body part are not detected; the robust cut-off bounds
+    their influence.
+Prior **[choice]**
+    ``θ ⊖ θ₀`` is the difference in update parameters (:meth:`SkinModel.difference`):
+    ``θ − θ₀`` for additive values and the local rotation vector ``log(R₀ᵀ R)`` for the
+    ``rotvec`` groups.  Λ (:func:`prior_weights`) is block diagonal with weights in m²
+    per rad² (a weight λ makes an error of 1 rad cost ½λ m², as much as a vertex off by
+    ``sqrt(λ)`` metres): ``prior_joint_m2`` (3e-3) on every joint DOF,
+    ``prior_twist_m2`` (1e-2) on the rotations of shoulders and hips about the bone and
+    on the spine twists (poorly observed by nearest points on round limbs),
+    ``prior_distal_m2`` (1e-2) on neck, clavicles, wrists and ankles (few C_χ vertices);
+    none on the root.  The data term of a well observed DOF is about 0.1–10 m² per rad²,
+    so the prior biases it by a few per cent at most, but it keeps a limb whose
+    correspondences are lost or wrong from wandering off.
+Joint limits
+    Every step is clipped to :func:`posetrack.body.skeleton.theta_limits`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_slice
+from posetrack.errors import ConfigError
+from posetrack.tracking.kinematics import SkinModel
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["LocalOptParams", "LocalOptResult", "prior_weights", "refine"]
+
+_TWIST_GROUPS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
+_SPINE_TWISTS = ("lower_spine_twist", "upper_spine_twist")
+_DISTAL_GROUPS = (
+    "neck",
+    "left_clavicle",
+    "right_clavicle",
+    "left_wrist",
+    "right_wrist",
+    "left_ankle",
+    "right_ankle",
+)
+
+
+@dataclass(frozen=True)
+class LocalOptParams:
+    """Parameters of the local optimisation (paper §3.1; module docstring for the method).
+
+    Attributes
+    ----------
+    iterations : int
+        Levenberg–Marquardt iterations (each: one Jacobian, one solve, one kd-tree query
+        of the facing C_χ vertices; a rejected step counts).  Default 6.
+    damping : float
+        Initial damping μ, dimensionless (relative to the diagonal of the Gauss–Newton
+        matrix).  Default 1e-3.
+    damping_decrease : float
+        Factor on μ after an accepted step, in (0, 1].  Default 0.3.
+    damping_increase : float
+        Factor on μ after a rejected step, > 1.  Default 10.
+    max_corr_start_m : float
+        Correspondence cut-off τ at the first iteration, metres.  Default 0.15.
+    max_corr_end_m : float
+        Cut-off at the last iteration, metres (``<= max_corr_start_m``; τ goes linearly
+        from start to end over the iterations).  Default 0.05.
+    huber_m : float
+        Huber threshold of the robust cost, metres: quadratic below, linear above.
+        Default 0.02.
+    tangential_weight : float
+        Weight α in [0, 1] of the residual's components tangent to the model surface in
+        the Gauss–Newton step (1: point-to-point, 0: point-to-plane along the posed
+        vertex normal).  Default 0.05.
+    use_visibility : bool
+        Use only C_χ vertices whose posed normal faces the camera.  Default True.
+    facing_min_cos : float
+        A vertex faces the camera when the cosine between its normal and the direction
+        to the camera exceeds this, in [-1, 1).  Default 0.0.
+    prior_root_translation : float
+        Prior weight on the root translation, m² per m² (dimensionless).  Default 0.
+    prior_root_rotation_m2 : float
+        Prior weight on root yaw, pitch and roll, m² per rad².  Default 0.
+    prior_joint_m2 : float
+        Prior weight on every joint DOF, m² per rad².  Default 3e-3.
+    prior_twist_m2 : float
+        Prior weight on the twist (rotation about the bone) of shoulders and hips and on
+        the two spine twists, m² per rad² (replaces ``prior_joint_m2`` there).
+        Default 1e-2.
+    prior_distal_m2 : float
+        Prior weight on neck, clavicles, wrists and ankles, m² per rad² (replaces
+        ``prior_joint_m2``).  Default 1e-2.
+    step_tolerance : float
+        Stop after an accepted step whose largest component is below this (metres or
+        radians).  Default 1e-4.
+    """
+
+    iterations: int = 6
+    damping: float = 1e-3
+    damping_decrease: float = 0.3
+    damping_increase: float = 10.0
+    max_corr_start_m: float = 0.15
+    max_corr_end_m: float = 0.05
+    huber_m: float = 0.02
+    tangential_weight: float = 0.05
+    use_visibility: bool = True
+    facing_min_cos: float = 0.0
+    prior_root_translation: float = 0.0
+    prior_root_rotation_m2: float = 0.0
+    prior_joint_m2: float = 3e-3
+    prior_twist_m2: float = 1e-2
+    prior_distal_m2: float = 1e-2
+    step_tolerance: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "use_visibility":
+                if not isinstance(v, bool):
+                    raise ConfigError(f"localopt.use_visibility must be a bool, got {v!r}")
+                continue
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+                raise ConfigError(f"localopt.{f.name} must be a finite number, got {v!r}")
+        if not isinstance(self.iterations, int) or self.iterations < 1:
+            raise ConfigError(f"localopt.iterations must be an integer >= 1, got {self.iterations}")
+        if not self.damping > 0:
+            raise ConfigError(f"localopt.damping must be > 0, got {self.damping}")
+        if not 0 < self.damping_decrease <= 1:
+            raise ConfigError(
+                f"localopt.damping_decrease must be in (0, 1], got {self.damping_decrease}"
+            )
+        if not self.damping_increase > 1:
+            raise ConfigError(f"localopt.damping_increase must be > 1, got {self.damping_increase}")
+        if not 0 < self.max_corr_end_m <= self.max_corr_start_m:
+            raise ConfigError(
+                "localopt: need 0 < max_corr_end_m <= max_corr_start_m, got "
+                f"{self.max_corr_end_m} and {self.max_corr_start_m}"
+            )
+        if not self.huber_m > 0:
+            raise ConfigError(f"localopt.huber_m must be > 0, got {self.huber_m}")
+        if not 0 <= self.tangential_weight <= 1:
+            raise ConfigError(
+                f"localopt.tangential_weight must be in [0, 1], got {self.tangential_weight}"
+            )
+        if not -1 <= self.facing_min_cos < 1:
+            raise ConfigError(
+                f"localopt.facing_min_cos must be in [-1, 1), got {self.facing_min_cos}"
+            )
+        for name in (
+            "prior_root_translation",
+            "prior_root_rotation_m2",
+            "prior_joint_m2",
+            "prior_twist_m2",
+            "prior_distal_m2",
+        ):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"localopt.{name} must be >= 0, got {getattr(self, name)}")
+        if not self.step_tolerance >= 0:
+            raise ConfigError(f"localopt.step_tolerance must be >= 0, got {self.step_tolerance}")
+
+    def cutoff_m(self, iteration: int) -> float:
+        """Correspondence cut-off τ of an iteration (0-based), metres."""
+        if self.iterations == 1:
+            return float(self.max_corr_start_m)
+        f = min(max(iteration, 0), self.iterations - 1) / (self.iterations - 1)
+        return float(self.max_corr_start_m + f * (self.max_corr_end_m - self.max_corr_start_m))
+
+
+@dataclass(frozen=True, eq=False)
+class LocalOptResult:
+    """Outcome of :func:`refine`.
+
+    Attributes
+    ----------
+    theta : (42,) float64
+        The refined pose, within the joint limits (the start pose, clipped to the limits,
+        when no step was accepted; unchanged for an empty cloud).
+    mean_distance_m : float
+        Mean distance between the used C_χ vertices and their nearest cloud points at
+        the returned pose, metres (``nan`` when none was used).
+    n_iterations : int
+        Iterations run (accepted and rejected steps; 0 when no vertex had a cloud point
+        within the cut-off).
+    n_accepted : int
+        Accepted steps.
+    n_correspondences : int
+        Correspondences used at the returned pose: facing vertices (with visibility on)
+        within the final cut-off.
+    distances_m : (n,) float64
+        Per vertex of the model's subset (``model.vertex_ids`` order), the distance to its
+        nearest cloud point at the returned pose, metres, for the used vertices; ``inf``
+        for the others (back-facing vertices are not queried).
+    used : (n,) bool
+        Which vertices were used (facing the camera and within the final cut-off).
+    cost : float
+        Final robust cost E (m²), including the prior.
+    empty_cloud : bool
+        The cloud had no points: ``theta`` is the start pose.
+    """
+
+    theta: FloatArray
+    mean_distance_m: float
+    n_iterations: int
+    n_accepted: int
+    n_correspondences: int
+    distances_m: FloatArray
+    used: NDArray[np.bool_]
+    cost: float
+    empty_cloud: bool = False
+
+
+def _prior_layout() -> tuple[tuple[int, ...], tuple[tuple[int, tuple[float, float, float]], ...]]:
+    """Prior class of every DOF and the (start, unit bone direction) of the twist groups.
+
+    Classes: 0 root translation, 1 root rotation, 2 joint, 3 twist, 4 distal.
+    """
+    cls = [0, 0, 0, 1, 1, 1]
+    twist: list[tuple[int, tuple[float, float, float]]] = []
+    for g in DOF_GROUPS:
+        base = 4 if g.name in _DISTAL_GROUPS else 2
+        cls.extend(3 if name in _SPINE_TWISTS else base for name in g.value_names)
+        if g.kind == "rotvec" and g.name in _TWIST_GROUPS:
+            d = REST_DIRECTIONS[g.joint] / np.linalg.norm(REST_DIRECTIONS[g.joint])
+            twist.append((group_slice(g).start, (float(d[0]), float(d[1]), float(d[2]))))
+    return tuple(cls), tuple(twist)
+
+
+_PRIOR_CLASS, _TWIST_BLOCKS = _prior_layout()
+
+
+def prior_weights(params: LocalOptParams) -> FloatArray:
+    """The prior matrix Λ (42, 42) of the module docstring (block diagonal, symmetric).
+
+    Units: dimensionless for the root translation, m² per rad² for rotations.  In the
+    ``rotvec`` blocks of shoulders and hips, the twist weight acts along the bone's rest
+    direction (the twist axis of the local update) and the joint weight across it.
+    """
+    w = np.array(
+        [
+            params.prior_root_translation,
+            params.prior_root_rotation_m2,
+            params.prior_joint_m2,
+            params.prior_twist_m2,
+            params.prior_distal_m2,
+        ]
+    )
+    lam = np.diag(w[np.array(_PRIOR_CLASS)])
+    for start, direction in _TWIST_BLOCKS:
+        d = np.array(direction)
+        twist = np.outer(d, d)
+        block = params.prior_joint_m2 * (np.eye(3) - twist) + params.prior_twist_m2 * twist
+        lam[start : start + 3, start : start + 3] = block
+    return lam
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@numba.njit(cache=True)
+def _facing(
+    verts: FloatArray, normals: FloatArray, min_cos: float, enabled: bool
+) -> NDArray[np.bool_]:
+    """Vertices whose normal faces the camera at the origin: ``n · (−v) > min_cos ‖v‖``."""
+    n = verts.shape[0]
+    out = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        if not enabled:
+            out[i] = True
+            continue
+        dot = -(
+            normals[i, 0] * verts[i, 0] + normals[i, 1] * verts[i, 1] + normals[i, 2] * verts[i, 2]
+        )
+        nv = math.sqrt(verts[i, 0] ** 2 + verts[i, 1] ** 2 + verts[i, 2] ** 2)
+        out[i] = dot > min_cos * nv
+    return out
+
+
+@numba.njit(cache=True)
+def _robust_cost(dist: FloatArray, mask: NDArray[np.bool_], tau: float, huber: float) -> float:
+    """Σ over ``mask`` of the truncated Huber cost ρ_τ(d), m²."""
+    h = min(huber, tau)
+    cap = h * (tau - 0.5 * h)
+    s = 0.0
+    for i in range(dist.shape[0]):
+        if not mask[i]:
+            continue
+        d = dist[i]
+        if d <= h:
+            s += 0.5 * d * d
+        elif d <= tau:
+            s += h * (d - 0.5 * h)
+        else:
+            s += cap
+    return s
+
+
+@numba.njit(cache=True)
+def _normal_equations(
+    jac: FloatArray,
+    verts: FloatArray,
+    normals: FloatArray,
+    cloud: FloatArray,
+    idx: IntArray,
+    dist: FloatArray,
+    mask: NDArray[np.bool_],
+    tau: float,
+    huber: float,
+    tangential: float,
+    vertex_dofs: IntArray,
+    vertex_n_dofs: IntArray,
+) -> tuple[FloatArray, FloatArray, int]:
+    """``H = Σ w_i J_iᵀ W_i J_i`` (D, D), ``g = Σ w_i J_iᵀ W_i r_i`` (D,), the count used.
+
+    ``w_i`` is the IRLS weight of the truncated Huber cost (1 up to ``huber``, then
+    ``huber / d``, 0 beyond ``tau`` or outside ``mask``);
+    ``W_i = α I + (1 − α) n_i n_iᵀ`` with ``α = tangential`` and ``n_i`` the vertex
+    normal.  Only the DOFs of ``vertex_dofs`` are visited (the other Jacobian columns of
+    a vertex are zero).
+    """
+    n_dof = jac.shape[2]
+    hmat = np.zeros((n_dof, n_dof))
+    g = np.zeros(n_dof)
+    proj = np.empty(n_dof)
+    h = min(huber, tau)
+    al = tangential
+    be = 1.0 - tangential
+    used = 0
+    for i in range(verts.shape[0]):
+        d = dist[i]
+        if not mask[i] or not d <= tau:
+            continue
+        w = 1.0 if d <= h else h / d
+        used += 1
+        p = idx[i]
+        r0 = verts[i, 0] - cloud[p, 0]
+        r1 = verts[i, 1] - cloud[p, 1]
+        r2 = verts[i, 2] - cloud[p, 2]
+        n0 = normals[i, 0]
+        n1 = normals[i, 1]
+        n2 = normals[i, 2]
+        rn = n0 * r0 + n1 * r1 + n2 * r2
+        m = vertex_n_dofs[i]
+        for a in range(m):
+            da = vertex_dofs[i, a]
+            proj[a] = n0 * jac[i, 0, da] + n1 * jac[i, 1, da] + n2 * jac[i, 2, da]
+        for a in range(m):
+            da = vertex_dofs[i, a]
+            j0 = jac[i, 0, da]
+            j1 = jac[i, 1, da]
+            j2 = jac[i, 2, da]
+            pa = proj[a]
+            g[da] += w * (al * (j0 * r0 + j1 * r1 + j2 * r2) + be * pa * rn)
+            for b in range(a, m):
+                db = vertex_dofs[i, b]
+                hmat[da, db] += w * (
+                    al * (j0 * jac[i, 0, db] + j1 * jac[i, 1, db] + j2 * jac[i, 2, db])
+                    + be * pa * proj[b]
+                )
+    for a in range(n_dof):
+        for b in range(a + 1, n_dof):
+            hmat[b, a] = hmat[a, b]
+    return hmat, g, used
+
+
+@numba.njit(cache=True)
+def _damped_step(
+    hmat: FloatArray, g: FloatArray, lam: FloatArray, e: FloatArray, mu: float
+) -> FloatArray:
+    """Solve ``(H + Λ + μ diag(H) + ε I) δ = −(g + Λ e)`` by Cholesky, (D,).
+
+    The matrix is symmetric positive definite (``H`` and Λ are positive semi-definite,
+    ``ε`` is 1e-9 of the largest diagonal entry of ``H``).
+    """
+    n = hmat.shape[0]
+    a = hmat + lam
+    scale = 0.0
+    for k in range(n):
+        scale = max(scale, hmat[k, k])
+    eps = 1e-9 * max(scale, 1e-12)
+    for k in range(n):
+        a[k, k] += mu * hmat[k, k] + eps
+    rhs = -(g + lam @ e)
+    # in-place Cholesky a = L L^T (lower triangle)
+    for j in range(n):
+        s = a[j, j]
+        for k in range(j):
+            s -= a[j, k] * a[j, k]
+        d = math.sqrt(max(s, 1e-300))
+        a[j, j] = d
+        for i in range(j + 1, n):
+            t = a[i, j]
+            for k in range(j):
+                t -= a[i, k] * a[j, k]
+            a[i, j] = t / d
+    x = rhs.copy()
+    for i in range(n):  # L y = rhs
+        t = x[i]
+        for k in range(i):
+            t -= a[i, k] * x[k]
+        x[i] = t / a[i, i]
+    for i in range(n - 1, -1, -1):  # L^T x = y
+        t = x[i]
+        for k in range(i + 1, n):
+            t -= a[k, i] * x[k]
+        x[i] = t / a[i, i]
+    return x
+
+
+@numba.njit(cache=True)
+def _total_cost(
+    dist: FloatArray,
+    mask: NDArray[np.bool_],
+    tau: float,
+    huber: float,
+    e: FloatArray,
+    lam: FloatArray,
+) -> float:
+    """E = Σ ρ_τ(d_i) over ``mask`` + ½ eᵀ Λ e, m²."""
+    return float(_robust_cost(dist, mask, tau, huber) + 0.5 * (e @ (lam @ e)))
+
+
+@numba.njit(cache=True)
+def _lm_step(
+    jac: FloatArray,
+    verts: FloatArray,
+    normals: FloatArray,
+    cloud: FloatArray,
+    idx: IntArray,
+    dist: FloatArray,
+    mask: NDArray[np.bool_],
+    tau: float,
+    huber: float,
+    tangential: float,
+    vertex_dofs: IntArray,
+    vertex_n_dofs: IntArray,
+    lam: FloatArray,
+    e: FloatArray,
+    mu: float,
+) -> tuple[FloatArray, float, int]:
+    """One damped Gauss–Newton step δ (D,), the current cost E and the count used."""
+    hmat, g, used = _normal_equations(
+        jac,
+        verts,
+        normals,
+        cloud,
+        idx,
+        dist,
+        mask,
+        tau,
+        huber,
+        tangential,
+        vertex_dofs,
+        vertex_n_dofs,
+    )
+    cost = _total_cost(dist, mask, tau, huber, e, lam)
+    if used == 0:
+        return np.zeros(jac.shape[2]), cost, 0
+    return _damped_step(hmat, g, lam, e, mu), cost, used
+
+
+# --------------------------------------------------------------------------- driver
+
+
+def _query(
+    tree: cKDTree, verts: FloatArray, which: NDArray[np.bool_], tau: float
+) -> tuple[FloatArray, IntArray]:
+    """Nearest cloud point of the vertices in ``which`` within ``tau``.
+
+    Returns distances (n,) (``inf`` beyond ``tau`` and for vertices not queried) and
+    indices (n,) (``tree.n`` where there is none).
+    """
+    n = verts.shape[0]
+    dist = np.full(n, np.inf)
+    idx = np.full(n, tree.n, dtype=np.int64)
+    sel = np.flatnonzero(which)
+    if sel.size:
+        d, i = tree.query(verts[sel], k=1, workers=1, distance_upper_bound=tau)
+        dist[sel] = d
+        idx[sel] = i
+    return dist, idx
+
+
+def refine(
+    theta0: NDArray[np.floating],
+    cloud_tree: cKDTree,
+    cloud_w: NDArray[np.floating],
+    model: SkinModel,
+    params: LocalOptParams | None = None,
+) -> LocalOptResult:
+    """Refine a pose against a point cloud (paper §3.1; strategy in the module docstring).
+
+    Parameters
+    ----------
+    theta0 : (42,) float
+        Start pose, in the tracker's world frame ``W`` (root translation in metres).
+    cloud_tree : scipy.spatial.cKDTree
+        kd-tree over ``cloud_w`` (built once per frame and shared by both refinements).
+    cloud_w : (N, 3) float
+        The cloud points, metres, frame ``W`` (camera at the origin looking along −Z).
+    model : SkinModel
+        Kinematic tables of the body model; its vertex subset is the correspondence set
+        C_χ (:meth:`posetrack.tracking.kinematics.SkinModel.build`).
+    params : LocalOptParams, optional
+
+    Returns
+    -------
+    LocalOptResult
+        With ``empty_cloud`` set (and the start pose) when the cloud has no points.
+
+    Notes
+    -----
+    Cost, after compilation, on one core (Xeon, 151 C_χ vertices of which about 70
+    face the camera, 5,600 cloud points): about 0.8 ms for 5 iterations and 0.9 ms for
+    the default 6; about half of it is the kd-tree queries (one per iteration plus one
+    at the start), the rest the Jacobians (~22 µs each), the 42 × 42 systems (~26 µs
+    each) and Python overhead.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy.spatial import cKDTree
+    >>> from posetrack.body.mesh import build_mesh
+    >>> from posetrack.body.skeleton import N_DOF, default_skeleton
+    >>> from posetrack.tracking.kinematics import SkinModel
+    >>> sk = default_skeleton()
+    >>> model = SkinModel.build(sk, build_mesh(sk))
+    >>> cloud = np.zeros((0, 3))
+    >>> res = refine(np.zeros(N_DOF), cKDTree(cloud), cloud, model)
+    >>> res.empty_cloud, res.n_iterations
+    (True, 0)
+    """
+    prm = params if params is not None else LocalOptParams()
+    th0 = np.ascontiguousarray(theta0, dtype=np.float64)
+    if th0.shape != (N_DOF,):
+        raise ValueError(f"theta0 must have shape ({N_DOF},), got {th0.shape}")
+    cloud = np.ascontiguousarray(cloud_w, dtype=np.float64)
+    if cloud.ndim != 2 or cloud.shape[1] != 3:
+        raise ValueError(f"cloud_w must have shape (N, 3), got {cloud.shape}")
+    if cloud_tree.n != cloud.shape[0]:
+        raise ValueError(f"cloud_tree holds {cloud_tree.n} points but cloud_w has {cloud.shape[0]}")
+    n = model.n_vertices
+    if cloud.shape[0] == 0 or n == 0:
+        return LocalOptResult(
+            theta=th0.copy(),
+            mean_distance_m=float("nan"),
+            n_iterations=0,
+            n_accepted=0,
+            n_correspondences=0,
+            distances_m=np.full(n, np.inf),
+            used=np.zeros(n, dtype=bool),
+            cost=float("nan"),
+            empty_cloud=cloud.shape[0] == 0,
+        )
+
+    lam = prior_weights(prm)
+    huber = float(prm.huber_m)
+    vis_on = bool(prm.use_visibility)
+    min_cos = float(prm.facing_min_cos)
+    tangential = float(prm.tangential_weight)
+    vdofs, vndofs = model.vertex_dofs, model.vertex_n_dofs
+    taus = [prm.cutoff_m(it) for it in range(prm.iterations)]
+
+    # start inside the limits; the prior pulls towards this clipped start
+    th0 = model.apply_update(th0, np.zeros(N_DOF))
+    theta = th0.copy()
+    verts, normals, jac = model.skin_jacobian(theta)
+    vis = _facing(verts, normals, min_cos, vis_on)
+    dist, idx = _query(cloud_tree, verts, vis, taus[0])
+    e = np.zeros(N_DOF)
+    mu = float(prm.damping)
+    n_it = 0
+    n_acc = 0
+    for tau in taus:
+        delta, cost, used = _lm_step(
+            jac,
+            verts,
+            normals,
+            cloud,
+            idx,
+            dist,
+            vis,
+            tau,
+            huber,
+            tangential,
+            vdofs,
+            vndofs,
+            lam,
+            e,
+            mu,
+        )
+        if used == 0:
+            break
+        n_it += 1
+        cand = model.apply_update(theta, delta)
+        c_verts, c_normals, c_jac = model.skin_jacobian(cand)
+        c_vis = _facing(c_verts, c_normals, min_cos, vis_on)
+        # the candidate's cost uses the current mask; its own mask is needed if accepted
+        c_dist, c_idx = _query(cloud_tree, c_verts, vis | c_vis, tau)
+        c_e = model.difference(cand, th0)
+        if _total_cost(c_dist, vis, tau, huber, c_e, lam) < cost:
+            n_acc += 1
+            theta, verts, normals, jac, vis = cand, c_verts, c_normals, c_jac, c_vis
+            dist, idx, e = c_dist, c_idx, c_e
+            mu = max(mu * prm.damping_decrease, 1e-12)
+            if float(np.abs(delta).max()) < prm.step_tolerance:
+                break
+        else:
+            mu = min(mu * prm.damping_increase, 1e12)
+
+    tau_end = taus[-1]
+    used_mask = vis & (dist <= tau_end)
+    k = int(np.count_nonzero(used_mask))
+    return LocalOptResult(
+        theta=theta,
+        mean_distance_m=float(np.mean(dist[used_mask])) if k else float("nan"),
+        n_iterations=n_it,
+        n_accepted=n_acc,
+        n_correspondences=k,
+        distances_m=np.where(vis & (dist <= tau_end), dist, np.inf),
+        used=used_mask,
+        cost=float(_total_cost(dist, vis, tau_end, huber, e, lam)),
+        empty_cloud=False,
+    )
