@@ -38,7 +38,7 @@ def cli() -> None:
 
 def _register() -> None:
     # one module per subcommand; imported here so that `posetrack --help` lists them all
-    from posetrack_cli import build_db, import_cmd, make_motions, model, synth
+    from posetrack_cli import build_db, import_cmd, make_motions, model, synth, track
 
     cli.add_command(build_db.build_db)
     cli.add_command(build_db.db_info)
@@ -46,6 +46,7 @@ def _register() -> None:
     cli.add_command(model.model)
     cli.add_command(import_cmd.import_depth)
     cli.add_command(synth.synth)
+    cli.add_command(track.track)
 
 
 _register()

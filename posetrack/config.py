@@ -23,6 +23,12 @@ from posetrack.errors import ConfigError
 from posetrack.synth.scene import SceneParams
 from posetrack.synth.sensor import SensorParams
 from posetrack.synth.synthesize import SynthParams
+from posetrack.tracking.extrema import ExtremaParams
+from posetrack.tracking.localopt import LocalOptParams
+from posetrack.tracking.lookup import LookupParams
+from posetrack.tracking.prepare import PrepParams
+from posetrack.tracking.tracker import TrackerLoopParams, TrackerParams
+from posetrack.tracking.viewdir import ViewDirParams
 
 __all__ = [
     "Config",
@@ -79,6 +85,26 @@ class Config:
     scene: SceneParams = field(default_factory=SceneParams)
     sensor: dict[str, Any] = field(default_factory=dict)
     synth_keys: tuple[str, ...] = ()
+    tracker: TrackerLoopParams = field(default_factory=TrackerLoopParams)
+    prep: PrepParams = field(default_factory=PrepParams)
+    viewdir: ViewDirParams = field(default_factory=ViewDirParams)
+    extrema: ExtremaParams = field(default_factory=ExtremaParams)
+    lookup: LookupParams = field(default_factory=LookupParams)
+    localopt: LocalOptParams = field(default_factory=LocalOptParams)
+
+    @property
+    def tracker_params(self) -> TrackerParams:
+        """The tracker's parameters with every stage's."""
+        return TrackerParams(
+            mode=self.tracker.mode,
+            resolution=self.tracker.resolution,
+            min_points=self.tracker.min_points,
+            prep=self.prep,
+            viewdir=self.viewdir,
+            extrema=self.extrema,
+            lookup=self.lookup,
+            localopt=self.localopt,
+        )
 
 
 def _field_types(cls: type) -> dict[str, Any]:

@@ -1,0 +1,87 @@
+"""``posetrack track``: run the tracker over sequences."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import click
+from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
+from posetrack_cli.progress import ClickProgress
+
+from posetrack.database.store import read_database
+from posetrack.io.result import write_result
+from posetrack.provenance import make_provenance
+from posetrack.tracking.tracker import track_sequence
+
+
+def result_name(sequence_name: str, mode: str, resolution: str) -> str:
+    """File name of a result: ``<sequence>.<mode>[.half].h5``."""
+    return f"{sequence_name}.{mode}{'.half' if resolution == 'half' else ''}.h5"
+
+
+@click.command("track")
+@click.argument("sequences", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--db",
+    "db_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="The pose database (posetrack build-db).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for the result files (<sequence>.<mode>[.half].h5).",
+)
+@click.option(
+    "--mode",
+    type=click.Choice(["hybrid", "local", "db"]),
+    default=None,
+    help="hybrid (the paper's method), local (local optimisation only) or db "
+    "(database lookup only) [hybrid].",
+)
+@click.option("--resolution", type=click.Choice(["full", "half"]), default=None, help="[full]")
+@config_option
+@quiet_option
+def track(
+    sequences: tuple[Path, ...],
+    db_path: Path,
+    out_dir: Path,
+    mode: str | None,
+    resolution: str | None,
+    config_path: Path | None,
+    quiet: bool,
+) -> None:
+    """Track full-body pose in depth SEQUENCES (files or folders of .h5 sequences)."""
+    cfg = load_cli_config(config_path)
+    params = cfg.tracker_params
+    if mode is not None:
+        params = dataclasses.replace(params, mode=mode)
+    if resolution is not None:
+        params = dataclasses.replace(params, resolution=resolution)
+    files: list[Path] = []
+    for s in sequences:
+        if s.is_dir():
+            files.extend(sorted(p for p in s.glob("*.h5")))
+        else:
+            files.append(s)
+    if not files:
+        raise click.UsageError("no sequence files (*.h5) found")
+    db = read_database(db_path)
+    conf = {"tracker": dataclasses.asdict(params)}
+    out_dir.mkdir(parents=True, exist_ok=True)
+    with ClickProgress(enabled=not quiet) as bar:
+        for f in files:
+            prov = make_provenance(command=command_line(), config=conf, inputs=[f, db_path])
+            res = track_sequence(f, db, params, progress=bar, provenance=prov, config=conf)
+            out = out_dir / result_name(res.sequence_name, params.mode, params.resolution)
+            write_result(res, out)
+            share = float((res.winner == 1).sum()) / max(1, int(res.tracked.sum()))
+            click.echo(
+                f"{out}: {res.n_frames} frames, {int(res.tracked.sum())} tracked, "
+                f"database won {100 * share:.1f} %, "
+                f"{res.timing_ms.sum(axis=1).mean():.1f} ms/frame"
+            )

@@ -1,0 +1,345 @@
+"""Database lookup without labels (paper §3.3, eqs. 1–3).
+
+Strategy
+--------
+The five first geodesic extrema carry no labels.  Every permutation σ of them that puts
+each extremum within τ = 0.5 m of the matching end effector of the previous pose is a
+candidate labelling (eq. 1).  When the extrema *jump* (no permutation passes, or an
+extremum lies farther than ``jump_m`` from every extremum of the previous frame) the
+permutations that give the two lowest extrema to the feet (both orders) and the other
+three to the hands and the head (all orders) are added; in the first frame they are the
+only ones.  For every σ the kd-tree returns the K nearest database poses, and the best
+candidate minimises ``λ·δ + (1 − λ)·d_P(candidate, previous)`` (eq. 3, λ = 0.5), where
+δ is the mean end-effector distance of eq. 2 (the 15-D distance divided by 5).
+
+Normalised frame
+----------------
+Database features are stored relative to the pelvis with the heading removed
+(:mod:`posetrack.database`).  The depth image does not show the pelvis, so both sides
+are expressed relative to a point they can both compute: the query relative to the
+centroid of the point cloud, each database pose relative to the centroid of its
+camera-facing surface (the mesh vertices whose normals face +Z, the camera side of a
+normalised pose), both turned by the estimated viewing heading.  A chosen pose is
+placed back in the tracker frame with that heading and with its surface centroid on
+the cloud's centroid.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+from posetrack.body.mesh import BodyMesh
+from posetrack.body.rotations import roty
+from posetrack.body.skeleton import (
+    N_DOF,
+    Skeleton,
+    forward_kinematics,
+    group_slice,
+    segment_transforms,
+)
+from posetrack.body.skinning import skin
+from posetrack.database.normalize import normalize_theta, pose_distance
+from posetrack.database.store import PoseDatabase
+from posetrack.errors import ConfigError
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = [
+    "LookupIndex",
+    "LookupParams",
+    "LookupResult",
+    "feet_lowest_permutations",
+    "lookup",
+    "neutral_pose",
+    "pose_in_world",
+    "tau_permutations",
+]
+
+_PERMS: IntArray = np.array(list(itertools.permutations(range(5))), dtype=np.int64)
+# end-effector order of the features: left_hand, right_hand, left_foot, right_foot, head
+_FEET = (2, 3)
+_UPPER = (0, 1, 4)
+
+
+@dataclass(frozen=True)
+class LookupParams:
+    """Parameters of the database lookup (§3.3).
+
+    Attributes
+    ----------
+    tau_m : float
+        Eq. 1: every permuted extremum within this of its previous end effector (0.5 m).
+    k_nearest : int
+        K nearest database poses per permutation.
+    lam : float
+        Eq. 3 weight λ of the feature distance against the pose distance (0.5).
+    jump_m : float
+        An extremum farther than this from all extrema of the previous frame is a jump;
+        the feet-lowest permutations are then added.
+    first_frame_prior : bool
+        **[choice]** In the first frame there is no previous pose; eq. 2 alone then
+        often labels a non-limb extremum as a hand (hanging hands are rarely extrema).
+        With this on, eq. 3 is used with a neutral standing pose (arms hanging) in the
+        place of θ*_{t−1}, which prefers plausible poses among equally good matches.
+    """
+
+    tau_m: float = 0.5
+    k_nearest: int = 16
+    lam: float = 0.5
+    jump_m: float = 0.35
+    first_frame_prior: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.tau_m > 0:
+            raise ConfigError(f"lookup.tau_m must be > 0, got {self.tau_m}")
+        if self.k_nearest < 1:
+            raise ConfigError(f"lookup.k_nearest must be >= 1, got {self.k_nearest}")
+        if not 0.0 <= self.lam <= 1.0:
+            raise ConfigError(f"lookup.lam must be within [0, 1], got {self.lam}")
+        if not self.jump_m > 0:
+            raise ConfigError(f"lookup.jump_m must be > 0, got {self.jump_m}")
+
+
+def neutral_pose() -> FloatArray:
+    """A neutral standing pose: upright, arms hanging at the sides, elbows slightly bent."""
+    th = np.zeros(N_DOF)
+    for side, sign in (("left", 1.0), ("right", -1.0)):
+        th[group_slice(f"{side}_shoulder")] = [0.0, 0.0, -sign * np.deg2rad(75.0)]
+        th[group_slice(f"{side}_elbow")] = np.deg2rad(15.0)
+    return th
+
+
+def tau_permutations(
+    extrema_w: NDArray[np.floating], prev_effectors_w: NDArray[np.floating], tau_m: float
+) -> IntArray:
+    """Eq. 1: the permutations σ with ``‖e_I^{σ(n)} − e_prev^n‖ < τ`` for all n.
+
+    Parameters
+    ----------
+    extrema_w : (5, 3) float
+        The first five geodesic extrema.
+    prev_effectors_w : (5, 3) float
+        End effectors of the previous pose (feature order).
+    tau_m : float
+
+    Returns
+    -------
+    (P, 5) int64
+        Row ``σ``: end effector ``n`` is extremum ``σ[n]``.
+    """
+    e = np.asarray(extrema_w, dtype=np.float64)
+    p = np.asarray(prev_effectors_w, dtype=np.float64)
+    d = np.linalg.norm(p[:, None, :] - e[None, :, :], axis=-1)  # (effector, extremum)
+    ok = d[np.arange(5)[None, :], _PERMS] < tau_m  # (120, 5)
+    out: IntArray = _PERMS[ok.all(axis=1)]
+    return out
+
+
+def feet_lowest_permutations(extrema_w: NDArray[np.floating]) -> IntArray:
+    """The 12 permutations that give the two lowest extrema (smallest y) to the feet.
+
+    Returns
+    -------
+    (12, 5) int64
+    """
+    e = np.asarray(extrema_w, dtype=np.float64)
+    order = np.argsort(e[:, 1], kind="stable")
+    low, high = order[:2], order[2:]
+    rows = []
+    for feet in (low, low[::-1]):
+        for upper in itertools.permutations(high):
+            row = np.empty(5, dtype=np.int64)
+            row[list(_FEET)] = feet
+            row[list(_UPPER)] = upper
+            rows.append(row)
+    return np.array(rows, dtype=np.int64)
+
+
+@dataclass(frozen=True, eq=False)
+class LookupIndex:
+    """The database prepared for lookups on one body model.
+
+    Attributes
+    ----------
+    db : PoseDatabase
+    centroid_m : (S, 3) float64
+        Centroid of each pose's camera-facing surface, normalised frame.
+    features_rel_m : (S, 15) float64
+        Features relative to that centroid.
+    tree : cKDTree
+        kd-tree on ``features_rel_m``.
+    """
+
+    db: PoseDatabase
+    centroid_m: FloatArray
+    features_rel_m: FloatArray
+    tree: cKDTree
+
+    @classmethod
+    def build(cls, db: PoseDatabase, mesh: BodyMesh, *, chunk: int = 256) -> LookupIndex:
+        """Compute the surface centroids (skinning every pose once) and the kd-tree."""
+        skel = db.skeleton
+        normals = _rest_normals(mesh)
+        rows = np.arange(mesh.bone_ids.shape[0])
+        dom = mesh.bone_ids[rows, np.argmax(mesh.bone_weights, axis=1)]
+        cents = np.empty((db.size, 3))
+        for s in range(0, db.size, chunk):
+            e = min(db.size, s + chunk)
+            verts = skin(db.theta[s:e], skel, mesh)
+            # front-facing in the normalised pose: normal rotated by the dominant bone,
+            # pointing towards +Z (the camera side)
+            rot, _ = segment_transforms(db.theta[s:e], skel)
+            n_posed = np.einsum("fvab,vb->fva", rot[:, dom], normals)
+            front = n_posed[..., 2] > 0.0
+            cnt = np.maximum(front.sum(axis=1), 1)
+            cents[s:e] = (verts * front[..., None]).sum(axis=1) / cnt[:, None]
+        rel = db.features_m - np.tile(cents, 5)
+        return cls(db, cents, rel, cKDTree(rel))
+
+
+def _rest_normals(mesh: BodyMesh) -> FloatArray:
+    v = mesh.rest_vertices_m
+    f = mesh.faces
+    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    n = np.zeros_like(v)
+    for k in range(3):
+        np.add.at(n, f[:, k], fn)
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    return n
+
+
+@dataclass(frozen=True)
+class LookupResult:
+    """The chosen database pose and how it was found.
+
+    Attributes
+    ----------
+    theta_w : (N_DOF,) float64
+        The pose placed in the tracker frame (before local optimisation).
+    index : int
+        Database row.
+    permutation : (5,) int64
+        The labelling: end effector n is extremum ``permutation[n]``.
+    score : float
+        Eq. 3 value (eq. 2 alone in the first frame).
+    delta_m : float
+        Eq. 2 δ of the chosen pose.
+    n_permutations : int
+        |S| after augmentation.
+    augmented : bool
+        Whether the feet-lowest permutations were added.
+    """
+
+    theta_w: FloatArray
+    index: int
+    permutation: IntArray
+    score: float
+    delta_m: float
+    n_permutations: int
+    augmented: bool
+
+
+def pose_in_world(
+    theta_norm: NDArray[np.floating],
+    heading_rad: float,
+    centroid_db_m: FloatArray,
+    centroid_w: FloatArray,
+) -> FloatArray:
+    """Place a normalised database pose: heading set, surface centroid on the cloud's."""
+    th = np.array(theta_norm, dtype=np.float64)
+    r = roty(np.array(heading_rad))
+    th[3] = heading_rad
+    th[0:3] = np.asarray(centroid_w) - r @ np.asarray(centroid_db_m)
+    return th
+
+
+def lookup(
+    index: LookupIndex,
+    extrema_w: NDArray[np.floating],
+    centroid_w: NDArray[np.floating],
+    heading_rad: float,
+    params: LookupParams,
+    *,
+    prev_theta_w: NDArray[np.floating] | None,
+    prev_effectors_w: NDArray[np.floating] | None,
+    prev_extrema_w: NDArray[np.floating] | None,
+    model: Skeleton,
+) -> LookupResult | None:
+    """Find the database pose for a frame (module docstring).
+
+    Parameters
+    ----------
+    index : LookupIndex
+    extrema_w : (5, 3) float
+        The first five geodesic extrema of the frame, tracker frame W.
+    centroid_w : (3,) float
+        Centroid of the frame's point cloud, W.
+    heading_rad : float
+        Estimated viewing heading (0 = facing the camera).
+    params : LookupParams
+    prev_theta_w : (N_DOF,) float or None
+        The previous final pose; ``None`` in the first frame (eq. 2 alone then).
+    prev_effectors_w : (5, 3) float or None
+        Its end-effector vertices, W.
+    prev_extrema_w : (5, 3) float or None
+        The previous frame's five extrema (for the jump test).
+    model : Skeleton
+        The tracker's body model (for the pose distance of eq. 3).
+
+    Returns
+    -------
+    LookupResult or None
+        None when there are fewer than five extrema.
+    """
+    e = np.asarray(extrema_w, dtype=np.float64)
+    if e.shape != (5, 3) or not np.all(np.isfinite(e)):
+        return None
+    first = prev_theta_w is None or prev_effectors_w is None
+    if first:
+        perms = feet_lowest_permutations(e)
+        augmented = True
+    else:
+        perms = tau_permutations(e, np.asarray(prev_effectors_w), params.tau_m)
+        jump = False
+        if prev_extrema_w is not None:
+            pe = np.asarray(prev_extrema_w, dtype=np.float64)
+            d = np.linalg.norm(e[:, None] - pe[None], axis=-1).min(axis=1)
+            jump = bool(np.any(d > params.jump_m))
+        augmented = perms.shape[0] == 0 or jump
+        if augmented:
+            perms = np.unique(np.vstack([perms, feet_lowest_permutations(e)]), axis=0)
+    c = np.asarray(centroid_w, dtype=np.float64)
+    r_inv = roty(np.array(-heading_rad))
+    rel = (e - c) @ r_inv.T  # (5, 3): relative to the centroid, heading removed
+    queries = rel[perms].reshape(perms.shape[0], 15)
+    k = min(params.k_nearest, index.db.size)
+    dist, idx = index.tree.query(queries, k=k)
+    dist = np.asarray(dist, dtype=np.float64).reshape(perms.shape[0], k)
+    idx = np.asarray(idx, dtype=np.int64).reshape(perms.shape[0], k)
+    delta = dist / 5.0
+    if first and not params.first_frame_prior:
+        score = delta
+    else:
+        ref = neutral_pose() if first else np.asarray(prev_theta_w, dtype=np.float64)
+        prev_norm = normalize_theta(ref)
+        prev_joints, _ = forward_kinematics(prev_norm, model)
+        dp = pose_distance(index.db.joints_m[idx], prev_joints)
+        score = params.lam * delta + (1.0 - params.lam) * dp
+    p_best, k_best = np.unravel_index(int(np.argmin(score)), score.shape)
+    row = int(idx[p_best, k_best])
+    theta = pose_in_world(index.db.theta[row], heading_rad, index.centroid_m[row], c)
+    return LookupResult(
+        theta_w=theta,
+        index=row,
+        permutation=perms[p_best].copy(),
+        score=float(score[p_best, k_best]),
+        delta_m=float(delta[p_best, k_best]),
+        n_permutations=int(perms.shape[0]),
+        augmented=augmented,
+    )

@@ -1,0 +1,72 @@
+"""Hypothesis voting by two sparse Hausdorff distances (paper §3.4, eqs. 4–6).
+
+``d(M_χ → M_I)`` (eq. 4): the mean, over the correspondence vertices C_χ of a posed
+model, of the distance to the nearest cloud point: how well the data explains the mesh.
+``d(M_I → M_χ)`` (eq. 5): the mean, over the first 20 geodesic extrema, of the distance
+to the nearest vertex of the posed mesh: how well the mesh explains the data, weighted
+towards the limbs, which is where the extrema lie.  The hypothesis with the smaller sum
+wins (eq. 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+
+FloatArray = NDArray[np.float64]
+
+__all__ = ["VoteResult", "cloud_to_mesh", "mesh_to_cloud", "vote"]
+
+
+def mesh_to_cloud(corr_vertices_w: NDArray[np.floating], cloud_tree: cKDTree) -> float:
+    """Eq. 4: mean distance of the C_χ vertices (n, 3) to their nearest cloud point."""
+    d, _ = cloud_tree.query(np.asarray(corr_vertices_w, dtype=np.float64), k=1, workers=1)
+    return float(np.mean(d))
+
+
+def cloud_to_mesh(extrema_w: NDArray[np.floating], vertices_w: NDArray[np.floating]) -> float:
+    """Eq. 5: mean distance of the extrema (n, 3) to their nearest mesh vertex (V, 3)."""
+    e = np.asarray(extrema_w, dtype=np.float64)
+    v = np.asarray(vertices_w, dtype=np.float64)
+    if e.shape[0] == 0:
+        return 0.0
+    # (n, V) distances; n <= 50 and V ~ 1200, so brute force is cheapest
+    d2 = np.sum(e * e, axis=1)[:, None] - 2.0 * e @ v.T + np.sum(v * v, axis=1)[None, :]
+    return float(np.mean(np.sqrt(np.maximum(d2.min(axis=1), 0.0))))
+
+
+@dataclass(frozen=True)
+class VoteResult:
+    """The two eq. 6 sums and the winner.
+
+    Attributes
+    ----------
+    local_m : float
+        ``d(M_χ → M_I) + d(M_I → M_χ)`` of the local-optimisation hypothesis, metres.
+    db_m : float
+        The same for the database hypothesis.
+    winner : int
+        0 = local optimisation, 1 = database.
+    """
+
+    local_m: float
+    db_m: float
+    winner: int
+
+
+def vote(
+    *,
+    local_corr_w: NDArray[np.floating],
+    local_vertices_w: NDArray[np.floating],
+    db_corr_w: NDArray[np.floating],
+    db_vertices_w: NDArray[np.floating],
+    extrema_w: NDArray[np.floating],
+    cloud_tree: cKDTree,
+) -> VoteResult:
+    """Eq. 6: the hypothesis with the smaller sum of eqs. 4 and 5 (ties: local)."""
+    s_loc = mesh_to_cloud(local_corr_w, cloud_tree) + cloud_to_mesh(extrema_w, local_vertices_w)
+    s_db = mesh_to_cloud(db_corr_w, cloud_tree) + cloud_to_mesh(extrema_w, db_vertices_w)
+    return VoteResult(local_m=s_loc, db_m=s_db, winner=int(s_db < s_loc))

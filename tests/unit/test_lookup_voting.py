@@ -1,0 +1,104 @@
+"""Database lookup (eqs. 1–3) and hypothesis voting (eqs. 4–6) on hand-made cases."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from posetrack.body.skeleton import N_DOF
+from posetrack.tracking.lookup import (
+    LookupParams,
+    feet_lowest_permutations,
+    neutral_pose,
+    pose_in_world,
+    tau_permutations,
+)
+from posetrack.tracking.voting import cloud_to_mesh, mesh_to_cloud, vote
+
+# five extrema: two low (feet), three high; order is scrambled on purpose
+EXTREMA = np.array(
+    [
+        [0.3, 1.4, 0.0],  # left hand (raised)
+        [0.1, 0.05, 0.0],  # left foot
+        [0.0, 1.8, 0.0],  # head
+        [-0.1, 0.0, 0.0],  # right foot (lowest)
+        [-0.3, 1.3, 0.0],  # right hand
+    ]
+)
+# previous end effectors in feature order: left_hand, right_hand, left_foot, right_foot, head
+PREV = np.array(
+    [[0.32, 1.35, 0.0], [-0.3, 1.25, 0.0], [0.1, 0.0, 0.0], [-0.1, 0.0, 0.0], [0.0, 1.65, 0.0]]
+)
+
+
+def test_tau_permutations_single_labelling() -> None:
+    perms = tau_permutations(EXTREMA, PREV, 0.5)
+    # hands 0.6 m apart and feet 0.2 m apart: the feet may swap (0.2 < 0.5), the hands
+    # may not (0.6 > 0.5), and the head is 0.55 m from the previous hands
+    assert sorted(map(tuple, perms.tolist())) == [(0, 4, 1, 3, 2), (0, 4, 3, 1, 2)]
+
+
+def test_tau_permutations_brute_force() -> None:
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        e = rng.normal(size=(5, 3)) * 0.4
+        p = e[rng.permutation(5)] + rng.normal(size=(5, 3)) * 0.1
+        got = {tuple(r) for r in tau_permutations(e, p, 0.5).tolist()}
+        want = {
+            s
+            for s in itertools.permutations(range(5))
+            if all(np.linalg.norm(e[s[n]] - p[n]) < 0.5 for n in range(5))
+        }
+        assert got == want
+
+
+def test_feet_lowest_permutations() -> None:
+    perms = feet_lowest_permutations(EXTREMA)
+    assert perms.shape == (12, 5)
+    assert len({tuple(r) for r in perms.tolist()}) == 12
+    for r in perms:
+        assert set(r[2:4].tolist()) == {1, 3}  # the two lowest go to the feet
+        assert set(r[[0, 1, 4]].tolist()) == {0, 2, 4}
+
+
+def test_pose_in_world_places_centroid_and_heading() -> None:
+    th = neutral_pose()
+    assert th.shape == (N_DOF,)
+    placed = pose_in_world(th, np.pi / 2, np.array([0.0, 0.1, 0.2]), np.array([1.0, 2.0, 3.0]))
+    assert placed[3] == pytest.approx(np.pi / 2)
+    # Ry(90°) maps (0, 0.1, 0.2) to (0.2, 0.1, 0): root = centroid_w - that
+    np.testing.assert_allclose(placed[0:3], [0.8, 1.9, 3.0], atol=1e-12)
+    np.testing.assert_array_equal(placed[6:], th[6:])
+
+
+def test_lookup_params_validate() -> None:
+    from posetrack.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="lam"):
+        LookupParams(lam=2.0)
+
+
+def test_voting_hand_computed() -> None:
+    cloud = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    tree = cKDTree(cloud)
+    # eq. 4: vertices at distance 0.1 and 0.3 from their nearest cloud points
+    assert mesh_to_cloud(np.array([[0.1, 0.0, 0.0], [1.0, 0.3, 0.0]]), tree) == pytest.approx(0.2)
+    # eq. 5: extrema at distance 0.5 and 0 from the nearest vertex
+    verts = np.array([[0.0, 0.5, 0.0], [5.0, 5.0, 5.0], [1.0, 0.0, 0.0]])
+    assert cloud_to_mesh(cloud, verts) == pytest.approx(0.25)
+    good = np.array([[0.0, 0.01, 0.0], [1.0, 0.01, 0.0]])
+    bad = good + np.array([0.0, 0.2, 0.0])
+    v = vote(
+        local_corr_w=bad, local_vertices_w=bad, db_corr_w=good, db_vertices_w=good,
+        extrema_w=cloud, cloud_tree=tree,
+    )  # fmt: skip
+    assert v.winner == 1
+    assert v.db_m == pytest.approx(0.02) and v.local_m == pytest.approx(0.42)
+    v = vote(
+        local_corr_w=good, local_vertices_w=good, db_corr_w=good, db_vertices_w=good,
+        extrema_w=cloud, cloud_tree=tree,
+    )  # fmt: skip
+    assert v.winner == 0  # a tie keeps the local hypothesis
