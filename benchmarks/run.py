@@ -152,10 +152,140 @@ def bench_synth(cmu: Path, out_dir: Path) -> dict[str, Any]:
     return data
 
 
+def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
+    """Per-stage tracking time at SR4000 full and half resolution, on one core.
+
+    The database is built from train/; the sequences are the SR4000 heldout walk and
+    jumps of the standard suite (rendered here).  Also the cost of the n-th extremum,
+    incremental against restart (the paper's Fig. 3), over the walk's frames.
+    """
+    import tempfile
+
+    import numpy as np
+
+    from posetrack.camera import camera_profile
+    from posetrack.config import Config
+    from posetrack.database.build import build_database
+    from posetrack.io.result import STAGES
+    from posetrack.io.sequence import read_sequence, write_sequence
+    from posetrack.mocap.load import load_motion
+    from posetrack.synth.scene import SceneParams
+    from posetrack.synth.sensor import sensor_profile
+    from posetrack.synth.synthesize import SynthParams, synthesize
+    from posetrack.tracking.extrema import ExtremaParams
+    from posetrack.tracking.extrema_bench import extrema_cost_per_n
+    from posetrack.tracking.prepare import PrepParams, prepare
+    from posetrack.tracking.tracker import Tracker, TrackerParams, track_sequence
+
+    db, _ = build_database([cmu / "train"], Config())
+    cam = camera_profile("sr4000")
+    rows: list[dict[str, Any]] = []
+    fig3: dict[str, Any] = {}
+    old = os.sched_getaffinity(0)
+    with tempfile.TemporaryDirectory() as tmp:
+        paths = []
+        for name, motion in (("walk", "heldout/16/16_15.amc"), ("jumps", "heldout/141/141_04.amc")):
+            seq = synthesize(
+                load_motion(cmu / motion), cam, SynthParams(max_seconds=15.0),
+                sensor_profile("sr4000"), SceneParams(), name=name,
+            )  # fmt: skip
+            p = Path(tmp) / f"{name}.h5"
+            write_sequence(seq, p)
+            paths.append(p)
+        os.sched_setaffinity(0, {min(old)})
+        try:
+            # warm-up: numba compilation and the lookup index of the database
+            Tracker(db, TrackerParams())
+            for res_name in ("full", "half"):
+                t0 = time.perf_counter()
+                track_sequence(paths[0], db, TrackerParams(resolution=res_name))
+                warm = time.perf_counter() - t0
+                timing = []
+                for p in paths:
+                    r = track_sequence(p, db, TrackerParams(resolution=res_name))
+                    timing.append(r.timing_ms[1:][r.tracked[1:]])
+                t = np.concatenate(timing)
+                total = t.sum(axis=1)
+                rows.append(
+                    {
+                        "resolution": res_name,
+                        "frames": int(t.shape[0]),
+                        "stages": {
+                            s: {
+                                "median_ms": float(np.median(t[:, i])),
+                                "p95_ms": float(np.percentile(t[:, i], 95)),
+                                "mean_ms": float(np.mean(t[:, i])),
+                            }
+                            for i, s in enumerate(STAGES)
+                        },
+                        "total": {
+                            "median_ms": float(np.median(total)),
+                            "p95_ms": float(np.percentile(total, 95)),
+                            "mean_ms": float(np.mean(total)),
+                        },
+                        "first_run_s_incl_setup": warm,
+                    }
+                )
+            seq = read_sequence(paths[0])
+            assert seq.depth_m is not None
+            per_n: list[dict[str, Any]] = []
+            for k in range(0, seq.depth_m.shape[0], 3):
+                fr = prepare(seq.depth_m[k], seq.background_m, cam, PrepParams())
+                if fr.cloud_w.shape[0] > 200:
+                    per_n.append(
+                        extrema_cost_per_n(
+                            fr.cloud_w, fr.pixel_index, fr.mask.shape, ExtremaParams()
+                        )
+                    )
+            inc = np.array([f["incremental_visits"] for f in per_n if len(f["n"]) == 20])
+            rst = np.array([f["restart_visits"] for f in per_n if len(f["n"]) == 20])
+            inc_ms = np.array([f["incremental_ms"] for f in per_n if len(f["n"]) == 20])
+            rst_ms = np.array([f["restart_ms"] for f in per_n if len(f["n"]) == 20])
+            fig3 = {
+                "frames": len(per_n),
+                "summary": {
+                    "visits_ratio_sum_over_20": float(rst.sum() / inc.sum()),
+                    "same_extrema_all_frames": all(f["same_extrema"] for f in per_n),
+                    "mean_visits_per_n_incremental": inc.mean(axis=0).tolist(),
+                    "mean_visits_per_n_restart": rst.mean(axis=0).tolist(),
+                    "mean_ms_per_n_incremental": inc_ms.mean(axis=0).tolist(),
+                    "mean_ms_per_n_restart": rst_ms.mean(axis=0).tolist(),
+                },
+                "per_frame": per_n,
+            }
+        finally:
+            os.sched_setaffinity(0, old)
+    full = rows[0]["total"]["median_ms"]
+    half = rows[1]["total"]["median_ms"]
+    ext_full = rows[0]["stages"]["extrema"]["median_ms"]
+    data = {
+        "benchmark": "track",
+        "sequences": ["walk_sr4000 (heldout 16_15)", "jumps_sr4000 (heldout 141_04)"],
+        "database": {"poses": db.size, "threshold_m": db.threshold_m},
+        "cores": 1,
+        "rows": rows,
+        "fig3": fig3,
+        "targets": {
+            "total_full_ms": {"target": 10.0, "median": full, "met": bool(full <= 10.0)},
+            "total_half_ms": {"target": 6.0, "median": half, "met": bool(half <= 6.0)},
+            "extrema20_full_ms": {"target": 2.0, "median": ext_full, "met": bool(ext_full <= 2.0)},
+            "visits_ratio": {
+                "target": 5.0,
+                "median": fig3["summary"]["visits_ratio_sum_over_20"],
+                "met": bool(fig3["summary"]["visits_ratio_sum_over_20"] >= 5.0),
+            },
+        },
+        "paper_cpp_ms": {"full": 16.6, "half": 10.0},
+        "machine": _machine(),
+    }
+    _write(out_dir, "track", data)
+    return data
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--out", type=Path, default=Path("results/bench"))
-    ap.add_argument("--only", choices=["build-db", "synth"], default=None)
+    ap.add_argument("--only", choices=["build-db", "synth", "track"], default=None)
     args = ap.parse_args(argv)
     root = cmu_root()
     if root is None:
@@ -169,6 +299,20 @@ def main(argv: list[str] | None = None) -> int:
                 f"{row['frames_per_s']:.0f} frames/s on one core"
             )
         print(f"  target >= 200 frames/s at 176x144: {'met' if syn['target_met'] else 'NOT met'}")
+    if args.only in (None, "track"):
+        trk = bench_track(root, args.out)
+        for row in trk["rows"]:
+            st = row["stages"]
+            parts = ", ".join(f"{k} {v['median_ms']:.2f}" for k, v in st.items())
+            print(
+                f"track {row['resolution']}: total median {row['total']['median_ms']:.1f} ms, "
+                f"p95 {row['total']['p95_ms']:.1f} ms ({parts})"
+            )
+        for k, v in trk["targets"].items():
+            print(
+                f"  {k}: {v['median']:.2f} (target {v['target']}): "
+                f"{'met' if v['met'] else 'NOT met'}"
+            )
     if args.only not in (None, "build-db"):
         return 0
     res = bench_build_db(root / "train", args.out)
