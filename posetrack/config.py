@@ -99,6 +99,8 @@ class Config:
             mode=self.tracker.mode,
             resolution=self.tracker.resolution,
             min_points=self.tracker.min_points,
+            auto_scale=self.tracker.auto_scale,
+            scale_frames=self.tracker.scale_frames,
             prep=self.prep,
             viewdir=self.viewdir,
             extrema=self.extrema,

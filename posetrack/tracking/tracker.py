@@ -28,17 +28,18 @@ from scipy.spatial import cKDTree
 from posetrack.body.mesh import build_mesh
 from posetrack.body.skeleton import N_DOF, forward_kinematics
 from posetrack.body.vertex_sets import correspondence_vertices, end_effector_vertices
-from posetrack.camera import Camera
+from posetrack.camera import Camera, radial_to_z
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.io.result import TrackResult
 from posetrack.io.sequence import SequenceReader
 from posetrack.progress import Progress, report
+from posetrack.synth.raster import rasterize, zbuffer_to_depth
 from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.localopt import LocalOptParams, refine
-from posetrack.tracking.lookup import LookupIndex, LookupParams, lookup
+from posetrack.tracking.lookup import LookupIndex, LookupParams, lookup, neutral_pose
 from posetrack.tracking.prepare import PrepParams, prepare
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams
 from posetrack.tracking.voting import vote
@@ -66,9 +67,17 @@ class TrackerLoopParams:
     mode: Mode = "hybrid"
     resolution: Literal["full", "half"] = "full"
     min_points: int = 150
+    auto_scale: bool = False
+    scale_frames: int = 30
 
     def __post_init__(self) -> None:
-        TrackerParams(mode=self.mode, resolution=self.resolution, min_points=self.min_points)
+        TrackerParams(
+            mode=self.mode,
+            resolution=self.resolution,
+            min_points=self.min_points,
+            auto_scale=self.auto_scale,
+            scale_frames=self.scale_frames,
+        )
 
 
 @dataclass(frozen=True)
@@ -82,12 +91,25 @@ class TrackerParams:
         Works on the depth image as it is or at half resolution.
     min_points : int
         Fewer foreground points than this: the frame is not tracked.
+    auto_scale : bool
+        **[choice]** Scale the point cloud so that the actor's height matches the body
+        model's (the paper, Fig. 7, scales by hand): :func:`estimate_cloud_scale`
+        compares the cloud's vertical extent (1st to 99th percentile of the height) in
+        up to ``scale_frames`` frames spread over the sequence with that of the model
+        rendered in a neutral pose into the same view, and sets ``prep.cloud_scale`` to
+        the median ratio.  The outputs are scaled back about each frame's centroid.
+        Off by default: on the rendered benchmark it helps actors of other sizes in
+        upright motions but misjudges crouching ones (a squat looks short).
+    scale_frames : int
+        Frames used for that estimate.
     prep, viewdir, extrema, lookup, localopt : stage parameters
     """
 
     mode: Mode = "hybrid"
     resolution: Literal["full", "half"] = "full"
     min_points: int = 150
+    auto_scale: bool = False
+    scale_frames: int = 30
     prep: PrepParams = field(default_factory=PrepParams)
     viewdir: ViewDirParams = field(default_factory=ViewDirParams)
     extrema: ExtremaParams = field(default_factory=ExtremaParams)
@@ -101,6 +123,8 @@ class TrackerParams:
             raise ConfigError(f"tracker resolution must be full or half, got {self.resolution!r}")
         if self.min_points < 10:
             raise ConfigError(f"tracker min_points must be >= 10, got {self.min_points}")
+        if self.scale_frames < 1:
+            raise ConfigError(f"tracker scale_frames must be >= 1, got {self.scale_frames}")
 
 
 @dataclass(frozen=True)
@@ -115,6 +139,7 @@ class FrameOutput:
     timing_ms: tuple[float, float, float, float, float]
     n_points: int
     heading_rad: float
+    centroid_w: FloatArray  # (3,) the cloud's centroid (the centre of the cloud scaling)
 
 
 class Tracker:
@@ -140,6 +165,8 @@ class Tracker:
         self.ee_model = SkinModel.build(self.skeleton, self.mesh, self.ee_ids)
         self.view = ViewDirectionFilter(params.viewdir)
         self.prep = replace(params.prep, resolution=params.resolution)
+        rest = self.mesh.rest_vertices_m
+        self.model_height_m = float(rest[:, 1].max() - rest[:, 1].min())
         self.prev_theta: FloatArray | None = None
         self.prev_extrema: FloatArray | None = None
         self.prev_tracked = False
@@ -163,6 +190,7 @@ class Tracker:
             timing_ms=(t_prep, 0.0, 0.0, 0.0, 0.0),
             n_points=n,
             heading_rad=float("nan"),
+            centroid_w=np.full(3, np.nan),
         )
 
     def step(
@@ -260,12 +288,55 @@ class Tracker:
             ),
             n_points=n,
             heading_rad=float(heading),
+            centroid_w=np.asarray(frame.centroid_w, dtype=np.float64).copy(),
         )
 
 
 def _frames(reader: SequenceReader, chunk: int) -> Iterator[NDArray[np.float32]]:
     for _, block in reader.iter_depth(chunk):
         yield from block
+
+
+def _extent_m(cloud_w: FloatArray) -> float:
+    y = cloud_w[:, 1]
+    return float(np.percentile(y, 99) - np.percentile(y, 1))
+
+
+def estimate_cloud_scale(reader: SequenceReader, db: PoseDatabase, params: TrackerParams) -> float:
+    """The cloud scale that matches the actor's height to the model's (``auto_scale``).
+
+    For each sampled frame, the body model in a neutral standing pose is rendered into
+    the same camera, over the same background, at the frame's cloud centroid, and
+    prepared the same way; the ratio of its vertical extent to the frame's is that
+    frame's scale (so the camera's view, the erosion and the percentiles affect both
+    alike).  The median over the frames is returned, clipped to [0.8, 1.25].
+    """
+    seq = reader.sequence
+    cam = seq.camera
+    f = int(seq.frame_times_s.shape[0])
+    picks = np.unique(np.linspace(0, f - 1, min(f, params.scale_frames)).round().astype(int))
+    prep = replace(params.prep, cloud_scale=1.0, resolution="full")
+    mesh = build_mesh(db.skeleton)
+    neutral = neutral_pose()
+    rest_w = SkinModel.build(db.skeleton, mesh, np.arange(mesh.n_vertices)).skin(neutral)
+    bg_z = np.where(seq.background_m > 0, radial_to_z(seq.background_m, cam), np.inf)
+    if cam.depth_kind == "z":
+        bg_z = np.where(seq.background_m > 0, seq.background_m, np.inf)
+    ratios = []
+    for k in picks:
+        frame = prepare(reader.read_frame(int(k)), seq.background_m, cam, prep)
+        if frame.cloud_w.shape[0] < params.min_points:
+            continue
+        verts_w = rest_w - rest_w.mean(axis=0) + frame.centroid_w
+        z, _ = rasterize(world_to_cam(verts_w), mesh.faces, cam, zbuf=bg_z)
+        model_depth = zbuffer_to_depth(z, cam).astype(np.float32)
+        model = prepare(model_depth, seq.background_m, cam, prep)
+        if model.cloud_w.shape[0] < params.min_points:
+            continue
+        ratios.append(_extent_m(model.cloud_w) / _extent_m(frame.cloud_w))
+    if not ratios:
+        return 1.0
+    return float(np.clip(np.median(ratios), 0.8, 1.25))
 
 
 def track_sequence(
@@ -289,11 +360,15 @@ def track_sequence(
     provenance, config : dict, optional
         Recorded in the result.
     """
-    tracker = Tracker(db, params)
     with SequenceReader(sequence_path) as reader:
         seq = reader.sequence
         cam = seq.camera
         bg = seq.background_m
+        scale = 1.0
+        if params.auto_scale:
+            scale = estimate_cloud_scale(reader, db, params)
+            params = replace(params, prep=replace(params.prep, cloud_scale=scale))
+        tracker = Tracker(db, params)
         outs: list[FrameOutput] = []
         f = int(seq.frame_times_s.shape[0])
         name = f"tracking {seq.name}"
@@ -310,6 +385,18 @@ def track_sequence(
         fill = theta[good[0]] if good.size else np.zeros(N_DOF)
         theta[np.isnan(theta).any(axis=1)] = fill
     joints_w, _ = forward_kinematics(theta, tracker.skeleton)
+    cent = np.array([o.centroid_w for o in outs])
+    # frames without a centroid (not tracked) use the last one seen
+    for i in range(f):
+        if not np.isfinite(cent[i]).all():
+            cent[i] = cent[i - 1] if i > 0 else np.nanmean(cent, axis=0)
+    cent = np.nan_to_num(cent)
+
+    def unscale(p: FloatArray) -> FloatArray:
+        c = cent.reshape(f, *([1] * (p.ndim - 2)), 3)
+        out: FloatArray = c + (p - c) / scale
+        return out
+
     if seq.marker_vertex is not None:
         mv = np.asarray(seq.marker_vertex)
         ok = mv >= 0
@@ -326,16 +413,17 @@ def track_sequence(
         mode=params.mode,
         resolution=params.resolution,
         theta=theta,
-        joints_cam=world_to_cam(joints_w),
-        markers_cam=world_to_cam(markers_w),
+        joints_cam=world_to_cam(unscale(joints_w)),
+        markers_cam=world_to_cam(unscale(markers_w)),
         winner=np.array([o.winner for o in outs], dtype=np.int8),
         vote_m=np.array([o.vote_m for o in outs], dtype=np.float64),
-        extrema_cam=world_to_cam(np.array([o.extrema_w for o in outs])),
+        extrema_cam=world_to_cam(unscale(np.array([o.extrema_w for o in outs]))),
         tracked=tracked,
         timing_ms=np.array([o.timing_ms for o in outs], dtype=np.float64),
         extra={
             "n_points": np.array([o.n_points for o in outs], dtype=np.int64),
             "heading_rad": np.array([o.heading_rad for o in outs], dtype=np.float64),
+            "cloud_scale": np.full(f, scale),
         },
         config=config or {},
         provenance=provenance or {},

@@ -124,3 +124,23 @@ def test_modes_and_cli(
     assert hyb.markers_cam.shape == seq.markers_cam.shape  # type: ignore[union-attr]
     r = runner.invoke(cli, ["track", str(db_path), "--db", str(db_path), "--out", str(out)])
     assert r.exit_code == 2 and "db.h5" in r.output
+
+
+@pytest.mark.parametrize("height", [1.0, 1.1])
+def test_cloud_scale_estimate_matches_the_actors_height(
+    proc_db: tuple[PoseDatabase, Path], tmp_path: Path, height: float
+) -> None:
+    from posetrack.io.sequence import SequenceReader
+    from posetrack.tracking.tracker import estimate_cloud_scale
+
+    db, _ = proc_db
+    prm = SynthParams(actor_height_scale=height, actor_girth_scale=1.0, max_seconds=2.0)
+    seq = synthesize(
+        procedural_as_motion("wave"), camera_profile("sr4000"), prm, SensorParams().clean(),
+        SceneParams(), name="w",
+    )  # fmt: skip
+    path = tmp_path / "w.h5"
+    write_sequence(seq, path)
+    with SequenceReader(path) as reader:
+        s = estimate_cloud_scale(reader, db, TrackerParams(auto_scale=True))
+    assert s == pytest.approx(1.0 / height, rel=0.03)
