@@ -19,7 +19,8 @@ Database features are stored relative to the pelvis with the heading removed
 are expressed relative to a point they can both compute: the query relative to the
 centroid of the point cloud, each database pose relative to the centroid of its
 camera-facing surface (the mesh vertices whose normals face +Z, the camera side of a
-normalised pose), both turned by the estimated viewing heading.  A chosen pose is
+normalised pose, each vertex weighted by the image area it covers), both turned by the
+estimated viewing heading.  A chosen pose is
 placed back in the tracker frame with that heading and with its surface centroid on
 the cloud's centroid.
 """
@@ -186,6 +187,7 @@ class LookupIndex:
         """Compute the surface centroids (skinning every pose once) and the kd-tree."""
         skel = db.skeleton
         normals = _rest_normals(mesh)
+        area = _vertex_areas(mesh)
         rows = np.arange(mesh.bone_ids.shape[0])
         dom = mesh.bone_ids[rows, np.argmax(mesh.bone_weights, axis=1)]
         cents = np.empty((db.size, 3))
@@ -196,11 +198,24 @@ class LookupIndex:
             # pointing towards +Z (the camera side)
             rot, _ = segment_transforms(db.theta[s:e], skel)
             n_posed = np.einsum("fvab,vb->fva", rot[:, dom], normals)
-            front = n_posed[..., 2] > 0.0
-            cnt = np.maximum(front.sum(axis=1), 1)
-            cents[s:e] = (verts * front[..., None]).sum(axis=1) / cnt[:, None]
+            # each camera-facing vertex weighs as much as the image area it covers:
+            # its share of the surface times the cosine towards the camera (+Z)
+            w = area[None, :] * np.clip(n_posed[..., 2], 0.0, None)
+            tot = np.maximum(w.sum(axis=1), 1e-12)
+            cents[s:e] = (verts * w[..., None]).sum(axis=1) / tot[:, None]
         rel = db.features_m - np.tile(cents, 5)
         return cls(db, cents, rel, cKDTree(rel))
+
+
+def _vertex_areas(mesh: BodyMesh) -> FloatArray:
+    """A third of the area of every face a vertex belongs to, (V,) m²."""
+    v = mesh.rest_vertices_m
+    f = mesh.faces
+    fa = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    a = np.zeros(v.shape[0])
+    for k in range(3):
+        np.add.at(a, f[:, k], fa / 3.0)
+    return a
 
 
 def _rest_normals(mesh: BodyMesh) -> FloatArray:
