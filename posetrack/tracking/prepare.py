@@ -92,6 +92,11 @@ class PrepParams:
         Delete the contour pixels of the foreground mask (one-pixel erosion).
     erosion_connectivity : int
         Neighbourhood of the erosion: 8 (the 3×3 window, default) or 4.
+    erode_at_holes : bool
+        **[choice]** Whether pixels next to a hole (no return: a dropout, an edge hole)
+        count as contour too.  Mixed pixels arise where the person meets the background,
+        not at dropouts, and eroding around every dropout cuts thin limbs apart, so by
+        default only neighbours with a return that are not foreground delete a pixel.
     median : bool
         3×3 median filter of the remaining pixels' depths.
     resolution : {"full", "half"}
@@ -108,13 +113,14 @@ class PrepParams:
     max_range_m: float = 6.0
     erode: bool = True
     erosion_connectivity: int = 8
+    erode_at_holes: bool = False
     median: bool = True
     resolution: Resolution = "full"
     half_min_pixels: int = 2
     cloud_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in ("erode", "median"):
+        for name in ("erode", "median", "erode_at_holes"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"prepare.{name} must be true or false")
         for name in ("margin_m", "max_range_m", "cloud_scale"):
@@ -207,8 +213,12 @@ def _foreground(
 
 
 @numba.njit(cache=True)
-def _erode(fg: BoolArray, conn8: bool) -> BoolArray:
-    """Step 3: keep foreground pixels whose in-image neighbours are all foreground."""
+def _erode(fg: BoolArray, solid: BoolArray, conn8: bool) -> BoolArray:
+    """Step 3: keep foreground pixels none of whose in-image neighbours is ``solid``.
+
+    ``solid`` marks what counts as "not the person" for the contour: every
+    non-foreground pixel, or (``erode_at_holes=False``) only those with a return.
+    """
     h, w = fg.shape
     out = np.zeros((h, w), dtype=np.bool_)
     for v in range(h):
@@ -217,9 +227,11 @@ def _erode(fg: BoolArray, conn8: bool) -> BoolArray:
         for u in range(w):
             if fg[v, u]:
                 um, up = max(u - 1, 0), min(u + 1, w - 1)
-                keep = fg[vm, u] and fg[vp, u] and fg[v, um] and fg[v, up]
+                keep = not (solid[vm, u] or solid[vp, u] or solid[v, um] or solid[v, up])
                 if conn8:
-                    keep = keep and fg[vm, um] and fg[vm, up] and fg[vp, um] and fg[vp, up]
+                    keep = keep and not (
+                        solid[vm, um] or solid[vm, up] or solid[vp, um] or solid[vp, up]
+                    )
                 out[v, u] = keep
     return out
 
@@ -432,7 +444,10 @@ def prepare(
 
     mask = _foreground(d, b, float(prm.margin_m), float(prm.max_range_m))
     if prm.erode:
-        mask = _erode(mask, prm.erosion_connectivity == 8)
+        solid = ~mask
+        if not prm.erode_at_holes:
+            solid &= np.isfinite(d) & (d > 0.0)
+        mask = _erode(mask, solid, prm.erosion_connectivity == 8)
     z = _to_z(d, mask, camera.depth_kind == "radial", camera.fx, camera.fy, camera.cx, camera.cy)
     if prm.median:
         z = _median3(z, mask)

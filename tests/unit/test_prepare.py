@@ -136,7 +136,7 @@ def test_erosion_off_keeps_the_contour() -> None:
     np.testing.assert_array_equal(out.mask, d < 2.5)
 
 
-def test_erosion_ignores_the_image_border_and_cuts_around_holes() -> None:
+def test_erosion_ignores_the_image_border_and_holes_by_default() -> None:
     cam = _cam(5, 4)
     bg = np.full((4, 5), 3.0)
     d = np.full((4, 5), 2.0)
@@ -145,7 +145,16 @@ def test_erosion_ignores_the_image_border_and_cuts_around_holes() -> None:
     d[0, 4] = 0.0  # a hole in the corner
     out = prepare(d, bg, cam, PrepParams(median=False))
     expected = np.ones((4, 5), dtype=bool)
+    expected[0, 4] = False  # only the hole itself: a hole is not a depth edge
+    np.testing.assert_array_equal(out.mask, expected)
+    out = prepare(d, bg, cam, PrepParams(median=False, erode_at_holes=True))
     expected[0:2, 3:5] = False  # the hole and its 3 in-image neighbours
+    np.testing.assert_array_equal(out.mask, expected)
+    d[3, 0] = 3.0  # a background pixel in the other corner: a real contour
+    out = prepare(d, bg, cam, PrepParams(median=False))
+    expected = np.ones((4, 5), dtype=bool)
+    expected[0, 4] = False
+    expected[2:4, 0:2] = False  # the background pixel and its 3 in-image neighbours
     np.testing.assert_array_equal(out.mask, expected)
 
 
@@ -334,6 +343,8 @@ def test_nan_pixels_inside_a_person_are_holes() -> None:
     d = np.full((7, 7), 2.0)
     d[3, 3] = np.nan
     out = prepare(d, bg, cam)
+    assert out.n_points == 49 - 1 and np.isfinite(out.cloud_w).all()
+    out = prepare(d, bg, cam, PrepParams(erode_at_holes=True))
     assert out.n_points == 49 - 9 and np.isfinite(out.cloud_w).all()
 
 
