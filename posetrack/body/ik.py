@@ -50,6 +50,7 @@ from posetrack.body.skeleton import (
     group_of_joint,
     group_rotation,
     group_slice,
+    root_angles,
     root_rotation,
     theta_limits,
 )
@@ -136,15 +137,6 @@ def _root_frame(q: FloatArray) -> FloatArray:
     return out
 
 
-def _euler_yxz(g: FloatArray) -> FloatArray:
-    """(yaw, pitch, roll) with ``g = Ry(yaw) Rx(pitch) Rz(roll)``, shape (F, 3)."""
-    pitch = np.arcsin(np.clip(-g[:, 1, 2], -1.0, 1.0))
-    yaw = np.arctan2(g[:, 0, 2], g[:, 2, 2])
-    roll = np.arctan2(g[:, 1, 0], g[:, 1, 1])
-    out: FloatArray = np.stack([yaw, pitch, roll], axis=-1)
-    return out
-
-
 def _hinge_child(joint: int) -> tuple[int, NDArray[np.float64]] | None:
     """For a rotation-vector segment: the hinge segment below it and the hinge axis."""
     for g in DOF_GROUPS:
@@ -173,7 +165,7 @@ def initial_theta(joints_m: FloatArray, skeleton: Skeleton) -> FloatArray:
     theta = np.zeros((f, N_DOF))
     theta[:, 0:3] = q[:, 0]
     g0 = _root_frame(q)
-    theta[:, 3:6] = _euler_yxz(g0)
+    theta[:, 3:6] = root_angles(g0)
     lo, hi = theta_limits()
     # global rotations of segments, filled top-down as their values are set
     glob = np.empty((f, N_JOINTS, 3, 3))

@@ -92,6 +92,7 @@ __all__ = [
     "group_rotation",
     "group_slice",
     "local_rotations",
+    "root_angles",
     "root_rotation",
     "segment_transforms",
     "theta_limits",
@@ -519,6 +520,21 @@ def local_rotations(theta: FloatArray) -> FloatArray:
 def root_rotation(theta: FloatArray) -> FloatArray:
     """Root rotation ``G_0 = Ry(yaw) @ Rx(pitch) @ Rz(roll)``, (F, 3, 3), of θ (F, N_DOF)."""
     out: FloatArray = roty(theta[:, 3]) @ rotx(theta[:, 4]) @ rotz(theta[:, 5])
+    return out
+
+
+def root_angles(g: FloatArray) -> FloatArray:
+    """Inverse of :func:`root_rotation`: (yaw, pitch, roll) of rotations (F, 3, 3).
+
+    Returns
+    -------
+    (F, 3) float64
+        With ``g = Ry(yaw) @ Rx(pitch) @ Rz(roll)``, pitch in [-pi/2, pi/2].
+    """
+    pitch = np.arcsin(np.clip(-g[:, 1, 2], -1.0, 1.0))
+    yaw = np.arctan2(g[:, 0, 2], g[:, 2, 2])
+    roll = np.arctan2(g[:, 1, 0], g[:, 1, 1])
+    out: FloatArray = np.stack([yaw, pitch, roll], axis=-1)
     return out
 
 

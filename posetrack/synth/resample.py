@@ -12,7 +12,7 @@ from numpy.typing import NDArray
 from scipy.spatial.transform import Rotation, Slerp
 
 from posetrack.body.rotations import matrix_to_rotvec
-from posetrack.body.skeleton import DOF_GROUPS, group_slice, root_rotation
+from posetrack.body.skeleton import DOF_GROUPS, group_slice, root_angles, root_rotation
 
 FloatArray = NDArray[np.float64]
 
@@ -26,14 +26,6 @@ def resample_times(n_frames: int, fps_in: float, fps_out: float) -> FloatArray:
     duration = (n_frames - 1) / fps_in
     n_out = int(np.floor(duration * fps_out + 1e-9)) + 1
     out: FloatArray = np.arange(n_out) / fps_out
-    return out
-
-
-def _euler_yxz(g: FloatArray) -> FloatArray:
-    pitch = np.arcsin(np.clip(-g[:, 1, 2], -1.0, 1.0))
-    yaw = np.arctan2(g[:, 0, 2], g[:, 2, 2])
-    roll = np.arctan2(g[:, 1, 0], g[:, 1, 1])
-    out: FloatArray = np.stack([yaw, pitch, roll], axis=-1)
     return out
 
 
@@ -68,7 +60,7 @@ def resample_theta(
     # continuous with the linear estimate)
     slerp = Slerp(t_in, Rotation.from_matrix(root_rotation(th)))
     g = slerp(idx).as_matrix()
-    ypr = _euler_yxz(g)
+    ypr = root_angles(g)
     lin_yaw = out[:, 3]
     ypr[:, 0] = lin_yaw + np.angle(np.exp(1j * (ypr[:, 0] - lin_yaw)))
     out[:, 3:6] = ypr

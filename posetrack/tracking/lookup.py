@@ -47,6 +47,7 @@ from posetrack.body.skinning import skin
 from posetrack.database.normalize import normalize_theta, pose_distance
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
+from posetrack.tracking.kinematics import rest_vertex_normals
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -186,7 +187,7 @@ class LookupIndex:
     def build(cls, db: PoseDatabase, mesh: BodyMesh, *, chunk: int = 256) -> LookupIndex:
         """Compute the surface centroids (skinning every pose once) and the kd-tree."""
         skel = db.skeleton
-        normals = _rest_normals(mesh)
+        normals = rest_vertex_normals(mesh)
         area = _vertex_areas(mesh)
         rows = np.arange(mesh.bone_ids.shape[0])
         dom = mesh.bone_ids[rows, np.argmax(mesh.bone_weights, axis=1)]
@@ -216,17 +217,6 @@ def _vertex_areas(mesh: BodyMesh) -> FloatArray:
     for k in range(3):
         np.add.at(a, f[:, k], fa / 3.0)
     return a
-
-
-def _rest_normals(mesh: BodyMesh) -> FloatArray:
-    v = mesh.rest_vertices_m
-    f = mesh.faces
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
-    return n
 
 
 @dataclass(frozen=True)
