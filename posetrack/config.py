@@ -101,6 +101,7 @@ class Config:
             min_points=self.tracker.min_points,
             auto_scale=self.tracker.auto_scale,
             scale_frames=self.tracker.scale_frames,
+            db_extra_iterations=self.tracker.db_extra_iterations,
             prep=self.prep,
             viewdir=self.viewdir,
             extrema=self.extrema,

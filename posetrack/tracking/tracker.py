@@ -58,10 +58,8 @@ class TrackerLoopParams:
 
     Attributes
     ----------
-    mode : {"hybrid", "local", "db"}
-    resolution : {"full", "half"}
-    min_points : int
-        Fewer foreground points than this: the frame is not tracked.
+    mode, resolution, min_points, auto_scale, scale_frames, db_extra_iterations
+        As in :class:`TrackerParams`.
     """
 
     mode: Mode = "hybrid"
@@ -69,6 +67,7 @@ class TrackerLoopParams:
     min_points: int = 150
     auto_scale: bool = False
     scale_frames: int = 30
+    db_extra_iterations: int = 8
 
     def __post_init__(self) -> None:
         TrackerParams(
@@ -77,6 +76,7 @@ class TrackerLoopParams:
             min_points=self.min_points,
             auto_scale=self.auto_scale,
             scale_frames=self.scale_frames,
+            db_extra_iterations=self.db_extra_iterations,
         )
 
 
@@ -102,6 +102,9 @@ class TrackerParams:
         upright motions but misjudges crouching ones (a squat looks short).
     scale_frames : int
         Frames used for that estimate.
+    db_extra_iterations : int
+        **[choice]** Local-optimisation iterations added for the database hypothesis,
+        which starts farther from the data than the previous pose does.
     prep, viewdir, extrema, lookup, localopt : stage parameters
     """
 
@@ -110,6 +113,7 @@ class TrackerParams:
     min_points: int = 150
     auto_scale: bool = False
     scale_frames: int = 30
+    db_extra_iterations: int = 8
     prep: PrepParams = field(default_factory=PrepParams)
     viewdir: ViewDirParams = field(default_factory=ViewDirParams)
     extrema: ExtremaParams = field(default_factory=ExtremaParams)
@@ -125,6 +129,8 @@ class TrackerParams:
             raise ConfigError(f"tracker min_points must be >= 10, got {self.min_points}")
         if self.scale_frames < 1:
             raise ConfigError(f"tracker scale_frames must be >= 1, got {self.scale_frames}")
+        if self.db_extra_iterations < 0:
+            raise ConfigError("tracker db_extra_iterations must be >= 0")
 
 
 @dataclass(frozen=True)
@@ -165,6 +171,9 @@ class Tracker:
         self.ee_model = SkinModel.build(self.skeleton, self.mesh, self.ee_ids)
         self.view = ViewDirectionFilter(params.viewdir)
         self.prep = replace(params.prep, resolution=params.resolution)
+        self.db_localopt = replace(
+            params.localopt, iterations=params.localopt.iterations + params.db_extra_iterations
+        )
         rest = self.mesh.rest_vertices_m
         self.model_height_m = float(rest[:, 1].max() - rest[:, 1].min())
         self.prev_theta: FloatArray | None = None
@@ -248,7 +257,7 @@ class Tracker:
             theta_loc = refine(self.prev_theta, tree, cloud, self.corr_model, prm.localopt).theta
         theta_db = None
         if theta_db_raw is not None:
-            theta_db = refine(theta_db_raw, tree, cloud, self.corr_model, prm.localopt).theta
+            theta_db = refine(theta_db_raw, tree, cloud, self.corr_model, self.db_localopt).theta
         t4 = time.perf_counter()
         vote_m = (float("nan"), float("nan"))
         if theta_loc is not None and theta_db is not None:
