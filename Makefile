@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 DATA    ?= $(if $(POSETRACK_DATA),$(POSETRACK_DATA),../shared/datasets)
 OUT     ?= results/demo
 
-.PHONY: install test lint bench demo clean
+.PHONY: install test lint bench demo demo-quick baseline fetch-cmu clean
 
 $(BIN)/posetrack: pyproject.toml
 	$(PY) -m venv $(VENV) && $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev]' && touch $@
@@ -21,8 +21,17 @@ lint: install  ## ruff + mypy
 bench: install  ## benchmarks, figures in results/bench/*.json
 	$(BIN)/python benchmarks/run.py --out results/bench
 
-demo: install  ## the main job end to end
+demo: install  ## the main job end to end: database, standard suite, tracking (3 modes), report
 	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) bash scripts/demo.sh
+
+demo-quick: install  ## the same on the quick suite (CI)
+	BIN=$(BIN) OUT=$(OUT)-quick DATA=$(DATA) SUITE=quick bash scripts/demo.sh
+
+baseline: demo-quick  ## refresh the committed baseline report of the quick suite
+	mkdir -p results/baseline && cp $(OUT)-quick/report/report.json results/baseline/report.json
+
+fetch-cmu: install  ## download the CMU ASF/AMC files of the standard suite into $(DATA)/cmu-mocap
+	$(BIN)/posetrack datasets fetch cmu --to $(DATA)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache

@@ -38,7 +38,19 @@ def cli() -> None:
 
 def _register() -> None:
     # one module per subcommand; imported here so that `posetrack --help` lists them all
-    from posetrack_cli import build_db, import_cmd, make_motions, model, synth, track
+    from posetrack_cli import (
+        bench_extrema,
+        build_db,
+        compare,
+        datasets,
+        evaluate,
+        import_cmd,
+        make_motions,
+        model,
+        render,
+        synth,
+        track,
+    )
 
     cli.add_command(build_db.build_db)
     cli.add_command(build_db.db_info)
@@ -47,6 +59,11 @@ def _register() -> None:
     cli.add_command(import_cmd.import_depth)
     cli.add_command(synth.synth)
     cli.add_command(track.track)
+    cli.add_command(compare.compare)
+    cli.add_command(datasets.datasets)
+    cli.add_command(render.render)
+    cli.add_command(evaluate.evaluate)
+    cli.add_command(bench_extrema.bench_extrema)
 
 
 _register()

@@ -1,21 +1,29 @@
 #!/usr/bin/env bash
-# The main job end to end: a pose database from motion capture, its summary, and the
-# body model.  Uses the CMU files of $DATA (POSETRACK_DATA or ../shared/datasets) when
-# they are there; otherwise posetrack's own procedural motions, and says so.
+# The main job end to end: pose database -> benchmark sequences -> tracking in the three
+# modes -> evaluation report.  Uses the CMU files of $DATA (POSETRACK_DATA or
+# ../shared/datasets) when they are there; otherwise posetrack's own procedural motions,
+# and says so.  SUITE=quick for the short version (make demo-quick).
 set -euo pipefail
 BIN=${BIN:-.venv/bin}
 OUT=${OUT:-results/demo}
 DATA=${DATA:-${POSETRACK_DATA:-../shared/datasets}}
+SUITE=${SUITE:-standard}
 mkdir -p "$OUT"
 if [ -d "$DATA/cmu-mocap/train" ]; then
+  export POSETRACK_DATA="$DATA"
   SRC="$DATA/cmu-mocap/train"
-  echo "demo: motion capture from $SRC"
+  echo "demo: motion capture from $DATA/cmu-mocap; suite '$SUITE'"
 else
-  echo "demo: no CMU data under $DATA; using posetrack's procedural motions instead"
-  "$BIN/posetrack" make-motions --out "$OUT/motions"
+  echo "demo: no CMU data under $DATA; using posetrack's procedural motions and suite instead"
+  "$BIN/posetrack" make-motions --out "$OUT/motions" --seconds 8
   SRC="$OUT/motions"
+  SUITE=procedural
 fi
-"$BIN/posetrack" build-db "$SRC" --out "$OUT/db.h5"
+"$BIN/posetrack" build-db "$SRC" --out "$OUT/db.h5" -q
 "$BIN/posetrack" db-info "$OUT/db.h5"
-"$BIN/posetrack" model --out "$OUT/model.obj" --png "$OUT/model.png"
-echo "demo: done; outputs in $OUT"
+"$BIN/posetrack" synth --suite "$SUITE" --out "$OUT/sequences" -q
+for mode in hybrid local db; do
+  "$BIN/posetrack" track "$OUT/sequences" --db "$OUT/db.h5" --out "$OUT/results" --mode "$mode" -q
+done
+"$BIN/posetrack" evaluate "$OUT/results" --out "$OUT/report"
+echo "demo: done; the report is $OUT/report/report.md (machine-readable: $OUT/report/report.json)"

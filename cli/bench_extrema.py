@@ -1,0 +1,63 @@
+"""``posetrack bench-extrema``: nodes visited and time per extremum (paper Fig. 3)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import click
+from posetrack_cli.options import command_line, config_option, load_cli_config
+
+from posetrack.evaluation.report import bench_extrema as run_bench
+from posetrack.io.atomic import write_text_atomic
+
+
+@click.command("bench-extrema")
+@click.argument("sequence", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.option(
+    "--out",
+    "out_path",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="JSON file for the per-n costs (read by posetrack evaluate --extrema).",
+)
+@click.option(
+    "--frames",
+    type=click.IntRange(min=1),
+    default=10,
+    show_default=True,
+    help="Frames measured, evenly spaced over the sequence.",
+)
+@click.option(
+    "--repeats",
+    type=click.IntRange(min=1),
+    default=3,
+    show_default=True,
+    help="Timed runs per measurement (medians are kept).",
+)
+@click.option("--resolution", type=click.Choice(["full", "half"]), default=None, help="[full]")
+@config_option
+def bench_extrema(
+    sequence: Path,
+    out_path: Path,
+    frames: int,
+    repeats: int,
+    resolution: str | None,
+    config_path: Path | None,
+) -> None:
+    """Measure the incremental and the restart Dijkstra per extremum on SEQUENCE frames."""
+    cfg = load_cli_config(config_path)
+    params = cfg.tracker_params
+    if resolution is not None:
+        params = dataclasses.replace(params, resolution=resolution)
+    conf = {"tracker": dataclasses.asdict(params)}
+    data = run_bench(
+        sequence, params, frames=frames, repeats=repeats, command=command_line(), config=conf
+    )
+    write_text_atomic(out_path, json.dumps(data, sort_keys=True, indent=1, default=str))
+    ratio = data["visits_ratio"]
+    click.echo(
+        f"{out_path}: {len(data['frames'])} frames, n up to {len(data['n'])}, "
+        f"restart/incremental visits = {'n/a' if ratio is None else f'{ratio:.2f}'}"
+    )

@@ -1,0 +1,60 @@
+"""``posetrack compare``: compare two evaluation reports; exit 1 on a regression."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from posetrack.evaluation.compare import compare_reports
+from posetrack.io.atomic import write_text_atomic
+
+
+@click.command("compare")
+@click.argument("baseline", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("new", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--tolerance-mm",
+    type=click.FloatRange(min=0.0),
+    default=2.0,
+    show_default=True,
+    help="Largest allowed increase of a mean error (overall or per sequence), millimetres.",
+)
+@click.option(
+    "--tolerance-pct",
+    type=click.FloatRange(min=0.0),
+    default=10.0,
+    show_default=True,
+    help="Largest allowed drop of the feature accuracy, points of percent.",
+)
+@click.option(
+    "--markdown",
+    "markdown_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the comparison as Markdown (e.g. a CI job summary).",
+)
+def compare(
+    baseline: Path,
+    new: Path,
+    tolerance_mm: float,
+    tolerance_pct: float,
+    markdown_path: Path | None,
+) -> None:
+    """Compare report.json files BASELINE and NEW of `posetrack evaluate`.
+
+    Exits 1 when NEW regresses beyond a tolerance, 0 otherwise (2 on bad input).  A
+    sequence present in one report only is listed with a warning, not counted as a
+    regression.
+    """
+    cmp = compare_reports(baseline, new, tolerance_mm=tolerance_mm, tolerance_pct=tolerance_pct)
+    click.echo(cmp.to_text())
+    for w in cmp.warnings():
+        click.echo(f"warning: {w}", err=True)
+    if markdown_path is not None:
+        write_text_atomic(markdown_path, cmp.to_markdown())
+    if cmp.regressed:
+        names = ", ".join(r.name for r in cmp.regressions)
+        click.echo(f"regression beyond tolerance: {names}")
+        raise click.exceptions.Exit(1)
+    click.echo("no regression beyond tolerance")

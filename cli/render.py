@@ -1,0 +1,87 @@
+"""``posetrack render``: draw tracked frames (depth + skeletons, mesh + point cloud)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from posetrack_cli.options import quiet_option
+from posetrack_cli.progress import ClickProgress
+
+from posetrack.database.store import read_database
+from posetrack.io.result import read_result
+from posetrack.render import (
+    BodyModel,
+    FrameRangeError,
+    database_from_provenance,
+    parse_frames,
+    render_result,
+)
+
+
+@click.command("render")
+@click.argument("result_path", metavar="RESULT", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--frames",
+    "frames_spec",
+    default=":",
+    show_default=True,
+    help="Frames A:B (0-based, B excluded, like a Python slice); a single N for one frame.",
+)
+@click.option(
+    "--out",
+    "out",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="A folder (one PNG per frame), a file name with {frame} (one PNG per frame) "
+    "or a .gif file (an animated GIF).",
+)
+@click.option(
+    "--db",
+    "db_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="The pose database whose body model is drawn; default the one the result was "
+    "tracked with (from its provenance), if it still exists.",
+)
+@click.option(
+    "--sequence",
+    "sequence_path",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="The tracked sequence, when it is no longer where the result says.",
+)
+@click.option("--dpi", type=click.FloatRange(min=10.0), default=80.0, show_default=True)
+@quiet_option
+def render(
+    result_path: Path,
+    frames_spec: str,
+    out: Path,
+    db_path: Path | None,
+    sequence_path: Path | None,
+    dpi: float,
+    quiet: bool,
+) -> None:
+    """Render frames of a tracking RESULT as PNG images or an animated GIF."""
+    res = read_result(result_path)
+    try:
+        frames = parse_frames(frames_spec, res.n_frames)
+    except FrameRangeError as exc:
+        raise click.BadParameter(str(exc), param_hint="'--frames'") from exc
+    db_file = db_path if db_path is not None else database_from_provenance(res)
+    body = None
+    if db_file is None:
+        click.echo(
+            "warning: no pose database (--db, or the result's provenance): "
+            "drawing joints instead of the mesh",
+            err=True,
+        )
+    else:
+        body = BodyModel.from_database(read_database(db_file))
+    with ClickProgress(enabled=not quiet) as bar:
+        written = render_result(
+            res, frames, out, sequence_path=sequence_path, body=body, dpi=dpi, progress=bar
+        )
+    what = "GIF" if written.kind == "gif" else f"{len(written.paths)} PNG files"
+    first = written.paths[0]
+    click.echo(f"{first if written.kind == 'gif' else first.parent}: {what}, {len(frames)} frames")

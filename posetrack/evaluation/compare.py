@@ -1,0 +1,396 @@
+"""Compare two evaluation reports (``report.json`` of ``posetrack evaluate``).
+
+A report holds at least ``overall.mean_error_mm`` and ``sequences.<name>.mean_error_mm``;
+optionally ``overall.feature_accuracy`` (a share in [0, 1]) and ``config`` (the resolved
+tracker configuration).  Any other key is ignored, so that newer reports stay readable.
+
+Regression rule
+---------------
+The new report *regresses* when
+
+* its overall mean error, or the mean error of any sequence present in both reports,
+  is larger than the baseline's by more than ``tolerance_mm`` millimetres; or
+* its overall feature accuracy is lower than the baseline's by more than
+  ``tolerance_pct`` points of percent (both reports must give it).
+
+A sequence present in only one report is listed (:attr:`Comparison.only_in_baseline`,
+:attr:`Comparison.only_in_new`) but **not** counted as a regression: the two runs then
+cover different suites, which the overall mean already reflects; the command-line layer
+prints a warning line for it.  A difference in the configurations is a warning too.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from posetrack.errors import InputFileError
+
+__all__ = [
+    "Comparison",
+    "EvalReport",
+    "MetricDelta",
+    "ReportError",
+    "compare_reports",
+    "config_differences",
+    "read_report",
+]
+
+
+class ReportError(InputFileError):
+    """An evaluation report is unreadable or lacks a required key."""
+
+
+@dataclass(frozen=True)
+class EvalReport:
+    """The parts of an evaluation report that a comparison uses.
+
+    Attributes
+    ----------
+    path : str
+        The file it was read from.
+    overall_mean_error_mm : float
+        Mean error over all sequences, millimetres.
+    sequences_mean_error_mm : dict of str -> float or None
+        Mean error of each sequence, millimetres; ``None`` where the report has ``null``
+        (no ground truth to measure against).
+    feature_accuracy : float or None
+        Share of correct features in [0, 1], when the report gives it.
+    config : dict or None
+        The resolved tracker configuration, when the report gives it.
+    """
+
+    path: str
+    overall_mean_error_mm: float
+    sequences_mean_error_mm: dict[str, float | None]
+    feature_accuracy: float | None = None
+    config: dict[str, Any] | None = None
+
+
+@dataclass(frozen=True)
+class MetricDelta:
+    """One compared value.
+
+    Attributes
+    ----------
+    name : str
+        Sequence name, ``"overall"`` or ``"feature_accuracy"``.
+    baseline, new : float or None
+        The two values (``None`` where a report lacks it).  Errors in millimetres,
+        feature accuracy in percent.
+    delta : float or None
+        ``new - baseline``.
+    regressed : bool
+        The change is worse than the tolerance.
+    status : str
+        ``"ok"``, ``"REGRESSED"``, ``"only in baseline"``, ``"only in new"`` or
+        ``"no value"`` (a report gives ``null``).
+    """
+
+    name: str
+    baseline: float | None
+    new: float | None
+    delta: float | None
+    regressed: bool
+    status: str = "ok"
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The differences between a baseline report and a new one.
+
+    Attributes
+    ----------
+    baseline_path, new_path : str
+    sequences : tuple of MetricDelta
+        Per sequence (sorted by name; mean error, millimetres), including those present
+        in one report only (with ``None`` on the other side, never ``regressed``).
+    overall : MetricDelta
+        Overall mean error, millimetres.
+    feature_accuracy : MetricDelta or None
+        Overall feature accuracy, percent; ``None`` when neither report gives it.
+    only_in_baseline, only_in_new : tuple of str
+        Sequences present in one report only.
+    config_differences : tuple of str
+        ``"key: baseline -> new"`` for every configuration value that differs (dotted
+        keys); empty when equal or when a report has no configuration.
+    tolerance_mm, tolerance_pct : float
+        The tolerances used.
+    """
+
+    baseline_path: str
+    new_path: str
+    sequences: tuple[MetricDelta, ...]
+    overall: MetricDelta
+    feature_accuracy: MetricDelta | None
+    only_in_baseline: tuple[str, ...]
+    only_in_new: tuple[str, ...]
+    config_differences: tuple[str, ...]
+    tolerance_mm: float
+    tolerance_pct: float
+
+    @property
+    def regressions(self) -> tuple[MetricDelta, ...]:
+        """Every compared value that regressed."""
+        rows = [self.overall, *self.sequences]
+        if self.feature_accuracy is not None:
+            rows.append(self.feature_accuracy)
+        return tuple(r for r in rows if r.regressed)
+
+    @property
+    def regressed(self) -> bool:
+        """True when any value regressed beyond its tolerance."""
+        return bool(self.regressions)
+
+    def rows(self) -> list[tuple[str, str, str, str, str]]:
+        """The table: ``(name, baseline, new, delta, status)`` strings, overall rows last."""
+        out = [_row(r, "mm") for r in self.sequences]
+        out.append(_row(self.overall, "mm"))
+        if self.feature_accuracy is not None:
+            out.append(_row(self.feature_accuracy, "%"))
+        return out
+
+    def to_text(self) -> str:
+        """The table as aligned plain text (no trailing newline)."""
+        head = ("sequence", "baseline", "new", "delta", "status")
+        rows = [head, *self.rows()]
+        widths = [max(len(r[i]) for r in rows) for i in range(5)]
+        lines = []
+        for r in rows:
+            cells = [r[0].ljust(widths[0])] + [
+                c.rjust(w) for c, w in zip(r[1:], widths[1:], strict=True)
+            ]
+            lines.append("  ".join(cells).rstrip())
+        lines.insert(1, "  ".join("-" * w for w in widths))
+        return "\n".join(lines)
+
+    def to_markdown(self) -> str:
+        """A Markdown summary (verdict, table, warnings), ending with a newline."""
+        verdict = "**regression**" if self.regressed else "no regression"
+        lines = [
+            "## posetrack compare",
+            "",
+            f"Baseline `{self.baseline_path}`, new `{self.new_path}`: {verdict} "
+            f"(tolerance {self.tolerance_mm:g} mm, {self.tolerance_pct:g} points of "
+            "feature accuracy).",
+            "",
+            "| sequence | baseline | new | delta | status |",
+            "| --- | ---: | ---: | ---: | --- |",
+        ]
+        lines += [f"| {' | '.join(r)} |" for r in self.rows()]
+        warns = self.warnings()
+        if warns:
+            lines.append("")
+            lines += [f"- warning: {w}" for w in warns]
+        return "\n".join(lines) + "\n"
+
+    def warnings(self) -> list[str]:
+        """Warning lines (without a prefix): configuration and suite differences."""
+        out = []
+        if self.config_differences:
+            out.append("the configurations differ: " + "; ".join(self.config_differences))
+        if self.only_in_baseline:
+            out.append(
+                "sequences only in the baseline (not counted): " + ", ".join(self.only_in_baseline)
+            )
+        if self.only_in_new:
+            out.append(
+                "sequences only in the new report (not counted): " + ", ".join(self.only_in_new)
+            )
+        return out
+
+
+def _fmt(x: float | None, unit: str) -> str:
+    if x is None:
+        return "-"
+    return f"{x:.2f}" if unit == "mm" else f"{x:.1f}"
+
+
+def _row(d: MetricDelta, unit: str) -> tuple[str, str, str, str, str]:
+    status = d.status
+    digits = 2 if unit == "mm" else 1
+    delta = "-" if d.delta is None else f"{d.delta:+.{digits}f}"
+    name = d.name if unit == "mm" else f"{d.name} (%)"
+    if d.name == "overall":
+        name = "overall (mm)"
+    return (name, _fmt(d.baseline, unit), _fmt(d.new, unit), delta, status)
+
+
+def _number(path: Path, value: Any, key: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise ReportError(path, f"'{key}' must be a finite number, got {value!r}")
+    return float(value)
+
+
+def read_report(path: str | Path) -> EvalReport:
+    """Read an evaluation report.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``report.json`` of ``posetrack evaluate``.
+
+    Returns
+    -------
+    EvalReport
+
+    Raises
+    ------
+    ReportError
+        One line naming the file: missing, not JSON, or a required key absent or not a
+        number.  Extra keys are ignored.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ReportError(p, "no such report file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ReportError(p, f"cannot read the report ({exc})") from exc
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ReportError(p, f"not valid JSON ({exc.msg})", line=exc.lineno) from exc
+    if not isinstance(data, dict):
+        raise ReportError(p, "the report is not a JSON object")
+    overall = data.get("overall")
+    if not isinstance(overall, dict) or "mean_error_mm" not in overall:
+        raise ReportError(p, "missing required key 'overall.mean_error_mm'")
+    mean = _number(p, overall["mean_error_mm"], "overall.mean_error_mm")
+    seqs = data.get("sequences")
+    if not isinstance(seqs, dict):
+        raise ReportError(p, "missing required key 'sequences' (an object of sequences)")
+    per_seq: dict[str, float | None] = {}
+    for name, entry in seqs.items():
+        key = f"sequences.{name}.mean_error_mm"
+        if not isinstance(entry, dict) or "mean_error_mm" not in entry:
+            raise ReportError(p, f"missing required key '{key}'")
+        value = entry["mean_error_mm"]
+        per_seq[str(name)] = None if value is None else _number(p, value, key)
+    acc: float | None = None
+    if overall.get("feature_accuracy") is not None:
+        acc = _number(p, overall["feature_accuracy"], "overall.feature_accuracy")
+        if not 0.0 <= acc <= 1.0:
+            raise ReportError(p, f"'overall.feature_accuracy' must be in [0, 1], got {acc}")
+    cfg = data.get("config")
+    if cfg is not None and not isinstance(cfg, dict):
+        raise ReportError(p, "'config' must be a JSON object")
+    return EvalReport(str(p), mean, per_seq, acc, cfg)
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def config_differences(
+    baseline: Mapping[str, Any] | None, new: Mapping[str, Any] | None
+) -> tuple[str, ...]:
+    """The configuration values that differ, as ``"key: baseline -> new"`` strings.
+
+    Nested objects are compared key by key (dotted keys); a key present on one side only
+    shows ``<absent>`` on the other.  Returns ``()`` when either side is ``None``.
+
+    Examples
+    --------
+    >>> config_differences({"tracker": {"mode": "hybrid"}}, {"tracker": {"mode": "local"}})
+    ("tracker.mode: 'hybrid' -> 'local'",)
+    """
+    if baseline is None or new is None:
+        return ()
+    a, b = _flatten(baseline), _flatten(new)
+    out = []
+    for key in sorted(set(a) | set(b)):
+        va, vb = a.get(key, "<absent>"), b.get(key, "<absent>")
+        if va != vb:
+            ra = va if va == "<absent>" else repr(va)
+            rb = vb if vb == "<absent>" else repr(vb)
+            out.append(f"{key}: {ra} -> {rb}")
+    return tuple(out)
+
+
+def compare_reports(
+    baseline: EvalReport | str | Path,
+    new: EvalReport | str | Path,
+    *,
+    tolerance_mm: float = 2.0,
+    tolerance_pct: float = 10.0,
+) -> Comparison:
+    """Compare a new evaluation report with a baseline.
+
+    Parameters
+    ----------
+    baseline, new : EvalReport, str or Path
+        Reports, or paths to read them from.
+    tolerance_mm : float
+        Largest allowed increase of a mean error, millimetres.
+    tolerance_pct : float
+        Largest allowed drop of the feature accuracy, points of percent.
+
+    Returns
+    -------
+    Comparison
+        See the module docstring for what counts as a regression.
+
+    Raises
+    ------
+    ReportError
+        A report cannot be read.
+    ValueError
+        A negative or non-finite tolerance.
+    """
+    for name, tol in (("tolerance_mm", tolerance_mm), ("tolerance_pct", tolerance_pct)):
+        if not (math.isfinite(tol) and tol >= 0):
+            raise ValueError(f"{name} must be a finite number >= 0, got {tol}")
+    a = baseline if isinstance(baseline, EvalReport) else read_report(baseline)
+    b = new if isinstance(new, EvalReport) else read_report(new)
+
+    def delta(name: str, va: float | None, vb: float | None, tol: float, worse: int) -> MetricDelta:
+        if va is None or vb is None:
+            return MetricDelta(name, va, vb, None, False, "no value")
+        d = vb - va
+        bad = worse * d > tol
+        return MetricDelta(name, va, vb, d, bad, "REGRESSED" if bad else "ok")
+
+    sa, sb = a.sequences_mean_error_mm, b.sequences_mean_error_mm
+    names = sorted(set(sa) | set(sb))
+    seqs = tuple(
+        delta(n, sa[n], sb[n], tolerance_mm, 1)
+        if n in sa and n in sb
+        else MetricDelta(
+            n, sa.get(n), sb.get(n), None, False, "only in new" if n in sb else "only in baseline"
+        )
+        for n in names
+    )
+    overall = delta("overall", a.overall_mean_error_mm, b.overall_mean_error_mm, tolerance_mm, 1)
+    acc: MetricDelta | None = None
+    if a.feature_accuracy is not None or b.feature_accuracy is not None:
+        acc = delta(
+            "feature_accuracy",
+            None if a.feature_accuracy is None else 100.0 * a.feature_accuracy,
+            None if b.feature_accuracy is None else 100.0 * b.feature_accuracy,
+            tolerance_pct,
+            -1,
+        )
+    return Comparison(
+        baseline_path=a.path,
+        new_path=b.path,
+        sequences=seqs,
+        overall=overall,
+        feature_accuracy=acc,
+        only_in_baseline=tuple(n for n in names if n not in sb),
+        only_in_new=tuple(n for n in names if n not in sa),
+        config_differences=config_differences(a.config, b.config),
+        tolerance_mm=float(tolerance_mm),
+        tolerance_pct=float(tolerance_pct),
+    )

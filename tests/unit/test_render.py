@@ -1,0 +1,157 @@
+"""``posetrack render``: PNG frames and animated GIFs of a tracking result."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from PIL import Image
+from posetrack_cli.main import cli
+
+from posetrack.camera import camera_profile
+from posetrack.config import Config
+from posetrack.database.build import build_database
+from posetrack.database.store import read_database, write_database
+from posetrack.io.result import read_result, write_result
+from posetrack.io.sequence import write_sequence
+from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
+from posetrack.provenance import make_provenance
+from posetrack.render import (
+    BodyModel,
+    FrameRangeError,
+    database_from_provenance,
+    output_kind,
+    parse_frames,
+    render_result,
+)
+from posetrack.synth.scene import SceneParams
+from posetrack.synth.sensor import SensorParams
+from posetrack.synth.suites import procedural_as_motion
+from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking.tracker import TrackerParams, track_sequence
+
+N_FRAMES = 4
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.fixture(scope="module")
+def tracked(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """(result file, database file) of a short tracked procedural sequence."""
+    folder = tmp_path_factory.mktemp("render")
+    motions = folder / "motions"
+    write_procedural_set(motions, ProceduralParams(seconds=2.0))
+    cfg = dataclasses.replace(
+        Config(), database=dataclasses.replace(Config().database, threshold_m=0.05)
+    )
+    db, _ = build_database([motions], cfg)
+    db_path = folder / "db.h5"
+    write_database(db, db_path)
+    prm = SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0, max_seconds=1.0)
+    seq = synthesize(
+        procedural_as_motion("wave"),
+        camera_profile("sr4000"),
+        prm,
+        SensorParams().clean(),
+        SceneParams(),
+        name="wave",
+    )
+    seq = dataclasses.replace(
+        seq,
+        depth_m=seq.depth_m[:N_FRAMES],  # type: ignore[index]
+        frame_times_s=seq.frame_times_s[:N_FRAMES],
+        source_frame=seq.source_frame[:N_FRAMES],
+        source_file_index=None,
+        markers_cam=None if seq.markers_cam is None else seq.markers_cam[:N_FRAMES],
+        marker_visible=None if seq.marker_visible is None else seq.marker_visible[:N_FRAMES],
+        joints_cam=None if seq.joints_cam is None else seq.joints_cam[:N_FRAMES],
+        theta=None if seq.theta is None else seq.theta[:N_FRAMES],
+    )
+    seq_path = folder / "wave.h5"
+    write_sequence(seq, seq_path)
+    prov = make_provenance(command="test", config={}, inputs=[seq_path, db_path])
+    res = track_sequence(seq_path, read_database(db_path), TrackerParams(), provenance=prov)
+    res_path = folder / "wave.hybrid.h5"
+    write_result(res, res_path)
+    return res_path, db_path
+
+
+def test_parse_frames() -> None:
+    assert parse_frames("1:3", 4) == range(1, 3)
+    assert parse_frames(":", 4) == range(0, 4)
+    assert parse_frames("2:", 4) == range(2, 4)
+    assert parse_frames(":2", 4) == range(0, 2)
+    assert parse_frames("3", 4) == range(3, 4)
+    for bad in ("3:2", "0:5", "4", "a:b", "", "1:2:3", "-1:2", "2:2"):
+        with pytest.raises(FrameRangeError, match=r"0 <= A < B <= 4"):
+            parse_frames(bad, 4)
+
+
+def test_output_kind() -> None:
+    assert output_kind("a/b.GIF") == "gif"
+    assert output_kind("a/f_{frame:04d}.png") == "pattern"
+    assert output_kind("a/out") == "dir"
+
+
+def test_pngs_into_a_folder(tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner) -> None:
+    res_path, _ = tracked
+    out = tmp_path / "frames"
+    r = runner.invoke(cli, ["render", str(res_path), "--frames", "1:3", "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    assert "warning" not in r.output  # the database was found through the provenance
+    files = sorted(out.iterdir())
+    assert [p.name for p in files] == ["wave_00001.png", "wave_00002.png"]
+    for p in files:
+        assert p.read_bytes()[:8] == PNG_SIGNATURE
+        with Image.open(p) as im:
+            assert im.size == (800, 360)
+
+
+def test_pngs_with_a_pattern_and_no_database(tracked: tuple[Path, Path], tmp_path: Path) -> None:
+    res_path, _ = tracked
+    res = read_result(res_path)
+    out = render_result(res, [0, 3], tmp_path / "x_{frame:03d}.png", dpi=40)
+    assert [p.name for p in out.paths] == ["x_000.png", "x_003.png"]
+    assert all(p.read_bytes()[:8] == PNG_SIGNATURE for p in out.paths)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_gif(tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner) -> None:
+    res_path, db_path = tracked
+    out = tmp_path / "anim.gif"
+    r = runner.invoke(
+        cli,
+        ["render", str(res_path), "--frames", "0:4", "--out", str(out), "--db", str(db_path), "-q"],
+    )
+    assert r.exit_code == 0, r.output
+    assert out.read_bytes()[:6] == b"GIF89a"
+    with Image.open(out) as im:
+        assert im.n_frames == N_FRAMES
+        assert im.is_animated
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["anim.gif"]
+
+
+def test_database_from_provenance_and_body_model(tracked: tuple[Path, Path]) -> None:
+    res_path, db_path = tracked
+    res = read_result(res_path)
+    assert database_from_provenance(res) == db_path
+    body = BodyModel.from_database(read_database(db_path))
+    v = body.vertices_cam(res.theta[0])
+    # the posed mesh surrounds the estimated joints, in front of the camera
+    assert np.all(v[:, 2] > 0.5)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    assert np.all(res.joints_cam[0] >= lo - 0.05) and np.all(res.joints_cam[0] <= hi + 0.05)
+
+
+def test_bad_range_exits_2(tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner) -> None:
+    res_path, _ = tracked
+    r = runner.invoke(
+        cli, ["render", str(res_path), "--frames", "2:9", "--out", str(tmp_path / "o")]
+    )
+    assert r.exit_code == 2
+    errors = [ln for ln in r.output.splitlines() if "Error" in ln]
+    assert len(errors) == 1, r.output
+    assert "--frames" in errors[0] and "0 <= A < B <= 4" in errors[0]
+    assert not (tmp_path / "o").exists()
