@@ -328,9 +328,8 @@ def estimate_cloud_scale(reader: SequenceReader, db: PoseDatabase, params: Track
     mesh = build_mesh(db.skeleton)
     neutral = neutral_pose()
     rest_w = SkinModel.build(db.skeleton, mesh, np.arange(mesh.n_vertices)).skin(neutral)
-    bg_z = np.where(seq.background_m > 0, radial_to_z(seq.background_m, cam), np.inf)
-    if cam.depth_kind == "z":
-        bg_z = np.where(seq.background_m > 0, seq.background_m, np.inf)
+    bg = seq.background_m.astype(np.float64)
+    bg_z = np.where(bg > 0, radial_to_z(bg, cam) if cam.depth_kind == "radial" else bg, np.inf)
     ratios = []
     for k in picks:
         frame = prepare(reader.read_frame(int(k)), seq.background_m, cam, prep)
