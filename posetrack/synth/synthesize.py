@@ -32,6 +32,7 @@ import zlib
 from dataclasses import asdict, dataclass
 from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -49,7 +50,12 @@ from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence
 from posetrack.mocap.motion import Motion
 from posetrack.progress import Progress, report
-from posetrack.synth.raster import rasterize, zbuffer_to_depth
+from posetrack.synth.raster import (
+    DEFAULT_NEAR_M,
+    _rasterize_kernel,
+    rasterize,
+    zbuffer_to_depth,
+)
 from posetrack.synth.resample import resample_theta
 from posetrack.synth.scene import CameraPose, SceneParams, render_background, render_depth
 from posetrack.synth.sensor import SensorParams, apply_sensor
@@ -268,6 +274,61 @@ def frame_window(
     return best[2], best[1]
 
 
+@numba.njit(cache=True)
+def _ring_seen(
+    verts: FloatArray,
+    faces: NDArray[np.int64],
+    markers: NDArray[np.int64],
+    centre: FloatArray,
+    rotations: FloatArray,
+    offsets: FloatArray,
+    f: float,
+    c: float,
+    n: int,
+    tol: float,
+) -> NDArray[np.int64]:
+    """How many ring cameras see each marker (see :meth:`MocapRing.visible`)."""
+    nv = verts.shape[0]
+    seen = np.zeros(markers.shape[0], dtype=np.int64)
+    vc = np.empty((nv, 3))
+    zbuf = np.empty((n, n))
+    tri = np.empty((n, n), dtype=np.int32)
+    for k in range(rotations.shape[0]):
+        r = rotations[k]
+        ex = centre[0] + offsets[k, 0]
+        ey = centre[1] + offsets[k, 1]
+        ez = centre[2] + offsets[k, 2]
+        for i in range(nv):
+            dx = verts[i, 0] - ex
+            dy = verts[i, 1] - ey
+            dz = verts[i, 2] - ez
+            for a in range(3):
+                vc[i, a] = r[a, 0] * dx + r[a, 1] * dy + r[a, 2] * dz
+        zbuf[:, :] = np.inf
+        tri[:, :] = -1
+        _rasterize_kernel(vc, faces, f, f, c, c, DEFAULT_NEAR_M, zbuf, tri)
+        for m in range(markers.shape[0]):
+            x, y, z = vc[markers[m], 0], vc[markers[m], 1], vc[markers[m], 2]
+            if z <= 0.0:
+                continue
+            u = int(np.rint(f * x / z + c))
+            v = int(np.rint(f * y / z + c))
+            if u < 0 or u >= n or v < 0 or v >= n:
+                continue
+            # seen when the farthest surface within one pixel of the marker's projection
+            # is not in front of it: tolerant to the z-buffer's sampling on slanted
+            # surfaces, while a real occluder covers the whole neighbourhood
+            far = -np.inf
+            for dv in range(-1, 2):
+                for du in range(-1, 2):
+                    uu, vv = u + du, v + dv
+                    zz = np.inf if (uu < 0 or uu >= n or vv < 0 or vv >= n) else zbuf[vv, uu]
+                    far = max(far, zz)
+            if z <= far + tol:
+                seen[m] += 1
+    return seen
+
+
 @dataclass(frozen=True, eq=False)
 class MocapRing:
     """The ring of virtual mocap cameras that decides marker visibility.
@@ -346,29 +407,18 @@ class MocapRing:
             True where at least ``min_cameras`` cameras see the marker.
         """
         cam = self.camera
-        n = cam.width
-        v = np.asarray(vertices_world, dtype=np.float64)
-        c = np.asarray(centre_world, dtype=np.float64)
-        seen = np.zeros(len(marker_ids), dtype=np.int64)
-        for rot, off in zip(self.rotations, self.offsets_m, strict=True):
-            vc = (v - (c + off)) @ rot.T
-            zbuf, _ = rasterize(vc, faces, cam)
-            m = vc[marker_ids]
-            u = np.rint(cam.fx * m[:, 0] / m[:, 2] + cam.cx).astype(np.int64)
-            r = np.rint(cam.fy * m[:, 1] / m[:, 2] + cam.cy).astype(np.int64)
-            inside = (u >= 0) & (u < n) & (r >= 0) & (r < n) & (m[:, 2] > 0)
-            # seen when the farthest surface within one pixel of the marker's projection
-            # is not in front of it: tolerant to the z-buffer's sampling on slanted
-            # surfaces, while a real occluder covers the whole neighbourhood
-            pad = np.pad(zbuf, 1, constant_values=np.inf)
-            ui, ri = u[inside] + 1, r[inside] + 1
-            far = np.full(ui.shape, -np.inf)
-            for dv in (-1, 0, 1):
-                for du in (-1, 0, 1):
-                    far = np.maximum(far, pad[ri + dv, ui + du])
-            ok = np.zeros(len(marker_ids), dtype=bool)
-            ok[inside] = m[inside, 2] <= far + self.depth_tolerance_m
-            seen += ok
+        seen = _ring_seen(
+            np.ascontiguousarray(vertices_world, dtype=np.float64),
+            np.ascontiguousarray(faces, dtype=np.int64),
+            np.ascontiguousarray(marker_ids, dtype=np.int64),
+            np.asarray(centre_world, dtype=np.float64),
+            self.rotations,
+            self.offsets_m,
+            float(cam.fx),
+            float(cam.cx),
+            int(cam.width),
+            float(self.depth_tolerance_m),
+        )
         out: NDArray[np.bool_] = seen >= self.min_cameras
         return out
 
