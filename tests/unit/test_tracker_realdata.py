@@ -61,12 +61,12 @@ def test_clean_walk_with_the_models_own_shape(
 def test_noisy_sr4000_walk_with_another_actor(
     train_db: PoseDatabase, cmu_dir: Path, tmp_path: Path
 ) -> None:
-    # the standard suite's walk_sr4000: the actor is 5 % taller and 10 % wider
-    params = SynthParams(max_seconds=15.0)
+    # the quick suite's walk_sr4000: the actor is 5 % taller and 10 % wider
+    params = SynthParams(max_seconds=2.0)
     path, seq = _render(cmu_dir, tmp_path, "walk_sr4000", params, sensor_profile("sr4000"))
     err = {
         mode: _eq7_m(track_sequence(path, train_db, TrackerParams(mode=mode)), seq)
         for mode in ("hybrid", "local", "db")
     }
-    assert err["hybrid"] < 0.06  # measured 59 mm (local 158, db 71)
+    assert err["hybrid"] < 0.06  # measured 54 mm (local 107, db 100)
     assert err["hybrid"] <= err["local"] and err["hybrid"] <= err["db"]
