@@ -132,22 +132,30 @@ def farthest_point_sampling(
     return selected[:count].copy(), select_dist[:count].copy(), min_dist
 
 
+@numba.njit(cache=True, inline="always")
+def _bounded_distance(pa: FloatArray, pb: FloatArray, bound: float) -> float:
+    """Mean joint distance of two poses (J, 3); stops early once it exceeds ``bound``."""
+    nj = pa.shape[0]
+    s = 0.0
+    for k in range(nj):
+        dx = pa[k, 0] - pb[k, 0]
+        dy = pa[k, 1] - pb[k, 1]
+        dz = pa[k, 2] - pb[k, 2]
+        s += np.sqrt(dx * dx + dy * dy + dz * dz)
+        if s >= bound * nj:
+            break
+    d: float = s / nj
+    return d
+
+
 @numba.njit(cache=True)
 def _min_pair(joints: FloatArray) -> tuple[float, int, int]:
-    n, nj, _ = joints.shape
+    n = joints.shape[0]
     best = np.inf
     bi, bj = -1, -1
     for a in range(n):
         for b in range(a + 1, n):
-            s = 0.0
-            for k in range(nj):
-                dx = joints[a, k, 0] - joints[b, k, 0]
-                dy = joints[a, k, 1] - joints[b, k, 1]
-                dz = joints[a, k, 2] - joints[b, k, 2]
-                s += np.sqrt(dx * dx + dy * dy + dz * dz)
-                if s >= best * nj:
-                    break
-            d = s / nj
+            d = _bounded_distance(joints[a], joints[b], best)
             if d < best:
                 best = d
                 bi, bj = a, b
@@ -173,19 +181,10 @@ def min_pairwise_distance(joints_m: NDArray[np.floating]) -> tuple[float, int, i
 
 @numba.njit(cache=True)
 def _nearest(joints: FloatArray, ref: FloatArray, out: FloatArray) -> None:
-    n, nj, _ = joints.shape
-    for i in range(n):
+    for i in range(joints.shape[0]):
         best = np.inf
         for r in range(ref.shape[0]):
-            s = 0.0
-            for k in range(nj):
-                dx = joints[i, k, 0] - ref[r, k, 0]
-                dy = joints[i, k, 1] - ref[r, k, 1]
-                dz = joints[i, k, 2] - ref[r, k, 2]
-                s += np.sqrt(dx * dx + dy * dy + dz * dz)
-                if s >= best * nj:
-                    break
-            d = s / nj
+            d = _bounded_distance(joints[i], ref[r], best)
             if d < best:
                 best = d
         out[i] = best
