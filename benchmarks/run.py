@@ -291,6 +291,20 @@ def main(argv: list[str] | None = None) -> int:
     if root is None:
         print("bench: CMU data not found (set POSETRACK_DATA); nothing measured", file=sys.stderr)
         return 1
+    # build-db first: its peak memory is read from the child processes, and a child
+    # forked from a process that has grown counts the parent's pages until it execs
+    if args.only in (None, "build-db"):
+        res = bench_build_db(root / "train", args.out)
+        print(
+            f"build-db: {res['input_poses']} poses in {res['command_wall_s']:.1f} s "
+            f"(target < 30 s: {'met' if res['target_met'] else 'NOT met'}), "
+            f"peak {res['peak_rss_mib']:.0f} MiB"
+        )
+        for s in res["threshold_sweep"]:
+            print(
+                f"  threshold {s['threshold_m']:.3f} m: {s['selected']} poses, "
+                f"sampling {s['sampling_s']:.2f} s"
+            )
     if args.only in (None, "synth"):
         syn = bench_synth(root, args.out)
         for row in syn["rows"]:
@@ -313,19 +327,6 @@ def main(argv: list[str] | None = None) -> int:
                 f"  {k}: {v['median']:.2f} (target {v['target']}): "
                 f"{'met' if v['met'] else 'NOT met'}"
             )
-    if args.only not in (None, "build-db"):
-        return 0
-    res = bench_build_db(root / "train", args.out)
-    print(
-        f"build-db: {res['input_poses']} poses in {res['command_wall_s']:.1f} s "
-        f"(target < 30 s: {'met' if res['target_met'] else 'NOT met'}), "
-        f"peak {res['peak_rss_mib']:.0f} MiB"
-    )
-    for s in res["threshold_sweep"]:
-        print(
-            f"  threshold {s['threshold_m']:.3f} m: {s['selected']} poses, "
-            f"sampling {s['sampling_s']:.2f} s"
-        )
     return 0
 
 
