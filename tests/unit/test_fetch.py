@@ -9,7 +9,7 @@ from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from pathlib import Path
 
 import pytest
-from click.testing import CliRunner
+from click.testing import CliRunner, Result
 from posetrack_cli.main import cli
 
 from posetrack.datasets_fetch import CMU_FILES, FetchError, cmu_plan, fetch_cmu
@@ -89,6 +89,12 @@ def _serve_subjects(state: ServerState, test_data: Path, subjects: list[str]) ->
             state.files[f"/subjects/{subj}/{subj}_{t}.amc"] = amc
 
 
+def _fetch(runner: CliRunner, to: Path, url: str, *extra: str) -> Result:
+    """``posetrack datasets fetch cmu`` against the test server, without retry waits."""
+    args = ["datasets", "fetch", "cmu", "--to", str(to), "--base-url", url, *extra]
+    return runner.invoke(cli, [*args, "--retry-wait", "0", "-q"])
+
+
 def _leftovers(root: Path) -> list[Path]:
     return [p for p in root.rglob("*") if p.is_file() and p.name.startswith(".")]
 
@@ -116,21 +122,7 @@ def test_fetch_all_then_skip(
 ) -> None:
     state, url = server
     _serve_subjects(state, test_data, [s for _, s, _ in CMU_FILES])
-    r = runner.invoke(
-        cli,
-        [
-            "datasets",
-            "fetch",
-            "cmu",
-            "--to",
-            str(tmp_path),
-            "--base-url",
-            url,
-            "--retry-wait",
-            "0",
-            "-q",
-        ],
-    )
+    r = _fetch(runner, tmp_path, url)
     assert r.exit_code == 0, r.output
     assert "28 files downloaded" in r.output
     root = tmp_path / "cmu-mocap"
@@ -139,21 +131,7 @@ def test_fetch_all_then_skip(
     assert (root / "train" / "83" / "83_30.amc").is_file()
     assert not _leftovers(root)
     n = len(state.requests)
-    r = runner.invoke(
-        cli,
-        [
-            "datasets",
-            "fetch",
-            "cmu",
-            "--to",
-            str(tmp_path),
-            "--base-url",
-            url,
-            "--retry-wait",
-            "0",
-            "-q",
-        ],
-    )
+    r = _fetch(runner, tmp_path, url)
     assert r.exit_code == 0, r.output
     assert "0 files downloaded" in r.output and "28 already present" in r.output
     assert len(state.requests) == n  # nothing asked for again
@@ -192,23 +170,7 @@ def test_dropped_connection_is_resumed_or_restarted(
     state.ranges = ranges
     _serve_subjects(state, test_data, ["09"])
     state.drops["/subjects/09/09_06.amc"] = 2
-    r = runner.invoke(
-        cli,
-        [
-            "datasets",
-            "fetch",
-            "cmu",
-            "--to",
-            str(tmp_path),
-            "--base-url",
-            url,
-            "--subjects",
-            "09",
-            "--retry-wait",
-            "0",
-            "-q",
-        ],
-    )
+    r = _fetch(runner, tmp_path, url, "--subjects", "09")
     assert r.exit_code == 0, r.output
     dest = tmp_path / "cmu-mocap" / "train" / "09" / "09_06.amc"
     assert dest.read_bytes() == (test_data / "mocap" / "chain.amc").read_bytes()
@@ -225,25 +187,7 @@ def test_persistent_drop_fails_cleanly(
     _serve_subjects(state, test_data, ["09"])
     state.ranges = False
     state.drops["/subjects/09/09_06.amc"] = 100
-    r = runner.invoke(
-        cli,
-        [
-            "datasets",
-            "fetch",
-            "cmu",
-            "--to",
-            str(tmp_path),
-            "--base-url",
-            url,
-            "--subjects",
-            "09",
-            "--retries",
-            "2",
-            "--retry-wait",
-            "0",
-            "-q",
-        ],
-    )
+    r = _fetch(runner, tmp_path, url, "--subjects", "09", "--retries", "2")
     assert r.exit_code == 2
     lines = [ln for ln in r.output.splitlines() if ln.strip()]
     assert len(lines) == 1, r.output
@@ -258,23 +202,7 @@ def test_file_that_does_not_parse(
     state, url = server
     _serve_subjects(state, test_data, ["35"])
     state.files["/subjects/35/35_01.amc"] = b":FULLY-SPECIFIED\n:DEGREES\n1\nroot 0 0 x 0 0 0\n"
-    r = runner.invoke(
-        cli,
-        [
-            "datasets",
-            "fetch",
-            "cmu",
-            "--to",
-            str(tmp_path),
-            "--base-url",
-            url,
-            "--subjects",
-            "35",
-            "--retry-wait",
-            "0",
-            "-q",
-        ],
-    )
+    r = _fetch(runner, tmp_path, url, "--subjects", "35")
     assert r.exit_code == 2
     lines = [ln for ln in r.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and "35_01.amc" in lines[0] and "does not parse" in lines[0], r.output
