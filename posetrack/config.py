@@ -54,11 +54,16 @@ class DatabaseParams:
         Index (in input order) of the pose the greedy selection starts from.
     frame_step : int
         Use every ``frame_step``-th frame of each input motion (1 = all frames).
+    mirror : bool
+        Add the left–right mirrored pose of every input pose to the input set before the
+        greedy selection (:mod:`posetrack.body.mirror`; a step beyond the paper, on by
+        default; ``False`` is the paper's database).
     """
 
     threshold_m: float = 0.018
     start_index: int = 0
     frame_step: int = 1
+    mirror: bool = True
 
     def __post_init__(self) -> None:
         if not self.threshold_m > 0:
@@ -67,6 +72,8 @@ class DatabaseParams:
             raise ConfigError(f"database.frame_step must be >= 1, got {self.frame_step}")
         if self.start_index < 0:
             raise ConfigError(f"database.start_index must be >= 0, got {self.start_index}")
+        if not isinstance(self.mirror, bool):
+            raise ConfigError(f"database.mirror must be true or false, got {self.mirror!r}")
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posetrack.body.mesh import build_mesh
+from posetrack.body.mirror import mirror_theta
 from posetrack.body.skeleton import END_EFFECTORS, default_skeleton, forward_kinematics
 from posetrack.body.skinning import skin
 from posetrack.body.vertex_sets import end_effector_vertices
@@ -33,21 +34,48 @@ class BuildStats:
 
     n_files: int = 0
     n_input_poses: int = 0
+    n_input_mirrored: int = 0
     n_selected: int = 0
+    n_selected_mirrored: int = 0
     max_fit_error_m: float = 0.0
     seconds: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class InputPoses:
-    """Normalised input poses with their origin."""
+    """Normalised input poses with their origin.
+
+    Attributes
+    ----------
+    theta : (N, N_DOF) float64
+        Normalised poses (root translation and yaw zero): the poses read, then (when
+        mirroring) their mirrored poses in the same order.
+    joints_m : (N, 20, 3) float64
+        The body model posed by ``theta``, metres, normalised frame.
+    source_file : (N,) str
+        The motion file of each pose (a mirrored pose names its original's file).
+    source_frame : (N,) int64
+        The frame number in that file.
+    mirrored : (N,) bool
+        Whether the pose is the mirror image of the read pose of that file and frame.
+    input_files : tuple of Path
+        Every file read (motions and ASF skeletons), once each.
+    max_fit_error_m : float
+        Largest joint distance of a θ fit to its source joints, metres.
+    """
 
     theta: FloatArray
     joints_m: FloatArray
     source_file: NDArray[np.str_]
     source_frame: NDArray[np.int64]
+    mirrored: NDArray[np.bool_]
     input_files: tuple[Path, ...]
     max_fit_error_m: float
+
+    @property
+    def n_mirrored(self) -> int:
+        """Number of mirrored poses in the set."""
+        return int(np.count_nonzero(self.mirrored))
 
 
 def poses_from_motions(
@@ -58,13 +86,19 @@ def poses_from_motions(
 ) -> InputPoses:
     """Read motions, fit θ, normalise, and pose the model (the database's input set).
 
+    With ``config.database.mirror`` the left–right mirrored pose of every pose read
+    (:func:`posetrack.body.mirror.mirror_theta`, exact on θ) follows the poses read.
+    Mirroring commutes with the normalisation (it negates the root's x and yaw, which
+    the normalisation sets to zero); the mirrored θ are normalised like the others.
+
     Parameters
     ----------
     paths : iterable of paths
         Motion files or folders (searched recursively for ``.amc`` and ``.bvh``).
     config : Config
         ``config.model`` is the body model, ``config.ik`` the θ fit,
-        ``config.database.frame_step`` the frame subsampling.
+        ``config.database.frame_step`` the frame subsampling, ``config.database.mirror``
+        whether to add mirrored poses.
     progress : Progress, optional
         Reports stage ``"reading"`` per file.
     """
@@ -88,14 +122,24 @@ def poses_from_motions(
             inputs.append(m.source.skeleton_path)
         worst = max(worst, float(m.fit_error_m.max(initial=0.0)))
     report(progress, "reading", len(files), len(files))
-    theta = normalize_theta(np.concatenate(thetas, axis=0))
+    read = np.concatenate(thetas, axis=0)
+    files_arr = np.array(src_file, dtype=np.str_)
+    frames_arr = np.concatenate(src_frame)
+    n_read = read.shape[0]
+    if config.database.mirror:
+        read = np.concatenate([read, mirror_theta(read)], axis=0)
+        files_arr = np.concatenate([files_arr, files_arr])
+        frames_arr = np.concatenate([frames_arr, frames_arr])
+    mirrored = np.arange(read.shape[0]) >= n_read
+    theta = normalize_theta(read)
     joints, _ = forward_kinematics(theta, model)
     uniq = tuple(dict.fromkeys(inputs))
     return InputPoses(
         theta=theta,
         joints_m=joints,
-        source_file=np.array(src_file, dtype=np.str_),
-        source_frame=np.concatenate(src_frame),
+        source_file=files_arr,
+        source_frame=frames_arr,
+        mirrored=mirrored,
         input_files=uniq,
         max_fit_error_m=worst,
     )
@@ -110,8 +154,9 @@ def build_database(
 ) -> tuple[PoseDatabase, BuildStats]:
     """Build a pose database.
 
-    Steps: read every motion and fit θ on the 20-joint chain; normalise each pose (root
-    at the origin, heading removed); pose the body model by it; select poses greedily
+    Steps: read every motion and fit θ on the 20-joint chain; add the mirrored poses
+    (``config.database.mirror``); normalise each pose (root at the origin, heading
+    removed); pose the body model by it; select poses greedily
     until every input pose is within ``config.database.threshold_m`` (mean joint
     distance) of a selected one; compute the end-effector features E⁵ (tip vertices of
     the posed mesh) of the selected poses.  The kd-tree is built when the database is
@@ -171,6 +216,7 @@ def build_database(
         theta=theta_sel,
         source_file=poses.source_file[sel],
         source_frame=poses.source_frame[sel],
+        mirrored=poses.mirrored[sel],
         select_dist_m=sel_dist,
         threshold_m=float(cfg.database.threshold_m),
         model_bone_lengths_m=model.bone_lengths_m.copy(),
@@ -178,11 +224,15 @@ def build_database(
         end_effector_vertices=ee,
         n_input_poses=n,
         coverage_m=float(min_dist.max()),
+        mirror=bool(cfg.database.mirror),
+        n_input_mirrored=poses.n_mirrored,
         provenance=prov,
     )
     stats.n_files = len({str(f) for f in poses.source_file})
     stats.n_input_poses = n
+    stats.n_input_mirrored = poses.n_mirrored
     stats.n_selected = int(sel.size)
+    stats.n_selected_mirrored = db.n_mirrored
     stats.max_fit_error_m = poses.max_fit_error_m
     stats.seconds = {"read_fit": t1 - t0, "sampling": t2 - t1, "features": t3 - t2}
     return db, stats

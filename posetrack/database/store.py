@@ -67,6 +67,13 @@ class PoseDatabase:
         Number of poses the selection was made from.
     coverage_m : float
         Largest distance of an input pose to its nearest selected pose (< threshold).
+    mirror : bool
+        Whether the input set held the left–right mirrored poses of the poses read.
+    n_input_mirrored : int
+        How many of the ``n_input_poses`` were mirrored poses (0 without mirroring).
+    mirrored : (S,) bool
+        Whether each selected pose is the mirror image of the pose of its
+        ``source_file`` and ``source_frame``; all ``False`` when not given.
     provenance : dict
         Command line, configuration, version and input hashes.
     """
@@ -83,8 +90,24 @@ class PoseDatabase:
     end_effector_vertices: NDArray[np.int64]
     n_input_poses: int
     coverage_m: float
+    mirror: bool = False
+    n_input_mirrored: int = 0
+    mirrored: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, dtype=np.bool_))
     provenance: dict[str, Any] = field(default_factory=dict)
     _tree: list[cKDTree] = field(default_factory=list, repr=False)
+
+    def __post_init__(self) -> None:
+        m = np.asarray(self.mirrored, dtype=np.bool_)
+        if m.size == 0:
+            m = np.zeros(self.size, dtype=np.bool_)
+        if m.shape != (self.size,):
+            raise ValueError(f"mirrored must have shape ({self.size},), got {m.shape}")
+        object.__setattr__(self, "mirrored", m)
+
+    @property
+    def n_mirrored(self) -> int:
+        """Number of selected poses that are mirrored poses."""
+        return int(np.count_nonzero(self.mirrored))
 
     @property
     def size(self) -> int:
@@ -139,6 +162,9 @@ def write_database(db: PoseDatabase, path: str | Path) -> None:
         h5.attrs["dof_names"] = json.dumps(list(dof_names()))
         h5.attrs["n_input_poses"] = int(db.n_input_poses)
         h5.attrs["coverage_m"] = float(db.coverage_m)
+        h5.attrs["mirror"] = bool(db.mirror)
+        h5.attrs["n_input_mirrored"] = int(db.n_input_mirrored)
+        h5.attrs["n_mirrored"] = db.n_mirrored
         h5.attrs["body_shape"] = json.dumps(db.body_shape.__dict__)
         h5.attrs["provenance"] = json.dumps(db.provenance, sort_keys=True, default=str)
         h5.attrs["frame"] = "normalised: pelvis at origin, facing +Z, Y up, metres"
@@ -152,6 +178,7 @@ def write_database(db: PoseDatabase, path: str | Path) -> None:
             compression="gzip",
         )
         h5.create_dataset("source_frame", data=db.source_frame.astype(np.int64))
+        h5.create_dataset("mirrored", data=db.mirrored.astype(np.uint8))
         h5.create_dataset("select_dist", data=db.select_dist_m)
         h5.create_dataset("model_bone_lengths", data=db.model_bone_lengths_m)
         h5.create_dataset("end_effector_vertices", data=db.end_effector_vertices.astype(np.int64))
@@ -205,6 +232,11 @@ def read_database(path: str | Path) -> PoseDatabase:
         theta = _dataset(h5, p, "theta", (s, N_DOF)).astype(np.float64)
         src = _dataset(h5, p, "source_file", (s,))
         frames = _dataset(h5, p, "source_frame", (s,)).astype(np.int64)
+        # added within schema 1: files written before mirroring have no mirrored poses
+        if "mirrored" in h5:
+            mirrored = _dataset(h5, p, "mirrored", (s,)).astype(np.bool_)
+        else:
+            mirrored = np.zeros(s, dtype=np.bool_)
         sel = _dataset(h5, p, "select_dist", (s,)).astype(np.float64)
         bones = _dataset(h5, p, "model_bone_lengths", (N_JOINTS,)).astype(np.float64)
         ee = _dataset(h5, p, "end_effector_vertices", (len(END_EFFECTORS),)).astype(np.int64)
@@ -232,5 +264,8 @@ def read_database(path: str | Path) -> PoseDatabase:
             end_effector_vertices=ee,
             n_input_poses=int(h5.attrs["n_input_poses"]),
             coverage_m=float(h5.attrs["coverage_m"]),
+            mirror=bool(h5.attrs.get("mirror", False)),
+            n_input_mirrored=int(h5.attrs.get("n_input_mirrored", 0)),
+            mirrored=mirrored,
             provenance=json.loads(h5.attrs["provenance"]),
         )

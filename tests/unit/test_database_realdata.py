@@ -30,7 +30,9 @@ def train_build(
 
 def test_every_input_pose_is_covered(train_build: tuple[PoseDatabase, object, Path]) -> None:
     db, poses, _ = train_build
-    assert db.n_input_poses == poses.joints_m.shape[0] == 14_532  # MANIFEST frame total
+    # the MANIFEST frame total, and as many mirrored poses
+    assert db.n_input_poses == poses.joints_m.shape[0] == 2 * 14_532
+    assert db.mirror and db.n_input_mirrored == poses.n_mirrored == 14_532
     near = nearest_distances(poses.joints_m, db.joints_m)
     assert near.max() < db.threshold_m == 0.018
     assert near.max() == pytest.approx(db.coverage_m, abs=1e-12)
@@ -41,8 +43,9 @@ def test_selected_poses_are_apart(train_build: tuple[PoseDatabase, object, Path]
     dmin, a, b = min_pairwise_distance(db.joints_m)
     assert dmin >= db.threshold_m
     assert pose_distance(db.joints_m[a], db.joints_m[b]) == pytest.approx(dmin)
-    # a real reduction, and far more than a handful of poses
-    assert 500 < db.size < db.n_input_poses / 2
+    # a real reduction, and far more than a handful of poses; mirrors are about half
+    assert 500 < db.size < db.n_input_poses / 4
+    assert 0.4 < db.n_mirrored / db.size < 0.6
 
 
 def test_normalised_frame(train_build: tuple[PoseDatabase, object, Path]) -> None:

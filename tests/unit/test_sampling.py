@@ -8,7 +8,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from posetrack.database.normalize import heading_rad, normalize_theta, pose_distance
-from posetrack.database.sampling import farthest_point_sampling, min_pairwise_distance
+from posetrack.database.sampling import (
+    farthest_point_sampling,
+    min_pairwise_distance,
+    nearest_distances,
+    nearest_poses,
+)
 
 
 def _brute(joints: np.ndarray) -> np.ndarray:
@@ -92,3 +97,31 @@ def test_pose_distance_is_mean_joint_distance() -> None:
     a = np.zeros((2, 3))
     b = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 1.0]])
     assert pose_distance(a, b) == pytest.approx((5.0 + 1.0) / 2)
+
+
+@settings(max_examples=25, deadline=None)
+@given(st.integers(0, 10_000), st.integers(1, 40), st.integers(1, 30))
+def test_nearest_poses_equal_brute_force(seed: int, n: int, r: int) -> None:
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, 5, 3))
+    ref = rng.normal(size=(r, 5, 3))
+    if r > 2:
+        ref[2] = ref[1]  # a tie: the first index wins
+    d, i = nearest_poses(q, ref)
+    brute = pose_distance(q[:, None], ref[None, :])
+    np.testing.assert_array_equal(i, np.argmin(brute, axis=1))
+    np.testing.assert_allclose(d, brute.min(axis=1), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(nearest_distances(q, ref), d, rtol=0, atol=0)
+
+
+def test_nearest_poses_hand_made_and_bad_shapes() -> None:
+    ref = np.zeros((2, 2, 3))
+    ref[1, :, 0] = 1.0  # both joints 1 m along x
+    q = np.zeros((3, 2, 3))
+    q[1, :, 0] = 0.75
+    q[2, 0, 1] = 3.0  # one joint 3 m up: mean over 2 joints = 1.5 m from ref 0
+    d, i = nearest_poses(q, ref)
+    np.testing.assert_allclose(d, [0.0, 0.25, 1.5])
+    assert i.tolist() == [0, 1, 0]
+    with pytest.raises(ValueError, match="poses must be"):
+        nearest_poses(np.zeros((2, 20, 3)), np.zeros((2, 19, 3)))

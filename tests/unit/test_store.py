@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import h5py
@@ -98,3 +99,33 @@ def test_failed_write_keeps_old_file(tmp_path: Path) -> None:
         write_database(broken, p)
     assert p.read_bytes() == before
     assert sorted(x.name for x in tmp_path.iterdir()) == ["db.h5"]
+
+
+def _mirrored(db: PoseDatabase, flags: np.ndarray) -> PoseDatabase:
+    return dataclasses.replace(db, mirror=True, n_input_mirrored=30, mirrored=flags, _tree=[])
+
+
+def test_mirror_record_and_files_written_before_it(tmp_path: Path) -> None:
+    db = _db(6)
+    assert not db.mirror and db.n_mirrored == 0 and db.mirrored.shape == (6,)
+    flags = np.array([False, True, True, False, False, True])
+    m = _mirrored(db, flags)
+    p = tmp_path / "db.h5"
+    write_database(m, p)
+    back = read_database(p)
+    assert back.mirror and back.n_input_mirrored == 30 and back.n_mirrored == 3
+    np.testing.assert_array_equal(back.mirrored, flags)
+    # a file of schema 1 written before mirroring existed: no flags, no mirrored poses
+    with h5py.File(p, "a") as h5:
+        del h5["mirrored"]
+        for name in ("mirror", "n_input_mirrored", "n_mirrored"):
+            del h5.attrs[name]
+    old = read_database(p)
+    assert not old.mirror and old.n_input_mirrored == 0
+    np.testing.assert_array_equal(old.mirrored, np.zeros(6, dtype=bool))
+    with h5py.File(p, "a") as h5:
+        h5.create_dataset("mirrored", data=np.zeros(5, dtype=np.uint8))
+    with pytest.raises(DatabaseError, match=r"'mirrored' has shape \(5,\), expected \(6\)"):
+        read_database(p)
+    with pytest.raises(ValueError, match="mirrored must have shape"):
+        _mirrored(db, flags[:4])
