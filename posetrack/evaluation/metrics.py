@@ -30,6 +30,7 @@ from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from posetrack.body.skeleton import END_EFFECTORS, JOINT_NAMES
+from posetrack.camera import Camera, project
 from posetrack.io.result import STAGES, TrackResult
 from posetrack.io.sequence import Sequence
 
@@ -50,6 +51,7 @@ __all__ = [
     "end_effector_targets",
     "feature_accuracy",
     "marker_error_stats",
+    "targets_in_image",
     "timing_table",
 ]
 
@@ -179,10 +181,11 @@ def feature_accuracy(
 ) -> dict[str, Any]:
     """Share of frames whose five first extrema each lie near their own end effector.
 
-    A frame counts when all five targets are visible.  Its extrema are matched to the
-    targets one to one by the assignment of least total distance
-    (:func:`scipy.optimize.linear_sum_assignment`); the frame is correct when every
-    matched pair is within ``threshold_m``.  A frame with fewer than five (finite)
+    A frame counts when all five targets are visible (for a sequence:
+    :func:`end_effector_targets`, seen by the mocap ring and inside the depth image).
+    Its extrema are matched to the targets one to one by the assignment of least total
+    distance (:func:`scipy.optimize.linear_sum_assignment`); the frame is correct when
+    every matched pair is within ``threshold_m``.  A frame with fewer than five (finite)
     extrema is counted as wrong.  Paper §4: 86.1 %.
 
     Parameters
@@ -279,13 +282,55 @@ def timing_table(
     return out
 
 
-def end_effector_targets(seq: Sequence) -> tuple[FloatArray, BoolArray, str]:
-    """The five end-effector positions of a sequence and whether each is visible.
+def targets_in_image(targets_cam: NDArray[np.floating[Any]], camera: Camera) -> BoolArray:
+    """Which points lie in front of the camera and project inside its image.
+
+    Parameters
+    ----------
+    targets_cam : (..., 3) float
+        Points, metres, camera frame.
+    camera : Camera
+
+    Returns
+    -------
+    (...) bool
+        True where the point is finite, has z > 0 and projects within the image, i.e.
+        ``-0.5 <= u <= width - 0.5`` and ``-0.5 <= v <= height - 0.5`` (the outer edges
+        of the outer pixels).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from posetrack.camera import camera_profile
+    >>> cam = camera_profile("sr4000")
+    >>> targets_in_image(np.array([[0.0, 0.0, 3.0], [0.0, 1.5, 3.0]]), cam).tolist()
+    [True, False]
+    """
+    p = np.asarray(targets_cam, dtype=np.float64)
+    uv, _ = project(p, camera)
+    with np.errstate(invalid="ignore"):
+        out: BoolArray = (
+            np.isfinite(p).all(axis=-1)
+            & (p[..., 2] > 0)
+            & (uv[..., 0] >= -0.5)
+            & (uv[..., 0] <= camera.width - 0.5)
+            & (uv[..., 1] >= -0.5)
+            & (uv[..., 1] <= camera.height - 0.5)
+        )
+    return out
+
+
+def end_effector_targets(
+    seq: Sequence, *, in_image: bool = True
+) -> tuple[FloatArray, BoolArray, str]:
+    """The five end-effector positions of a sequence and whether each counts.
 
     Markers (:data:`END_EFFECTOR_MARKERS`) are used when the sequence has them all; a
-    marker group is visible when any of its markers is visible and all its positions
-    are finite.  Otherwise the ground-truth joints ``left_hand`` … ``head`` are used,
-    taken as always visible.
+    marker group is visible when any of its markers is visible (to the mocap ring) and
+    all its positions are finite.  Otherwise the ground-truth joints ``left_hand`` …
+    ``head`` are used, taken as visible.  With ``in_image`` (the default) a target counts
+    only when it also projects inside the depth image (:func:`targets_in_image` with the
+    sequence's camera): the depth camera cannot find an extremum it does not see.
 
     Returns
     -------
@@ -307,11 +352,15 @@ def end_effector_targets(seq: Sequence) -> tuple[FloatArray, BoolArray, str]:
             pos = seq.markers_cam[:, idx, :]
             tgt[:, i] = pos.mean(axis=1)
             vis[:, i] = seq.marker_visible[:, idx].any(axis=1) & np.isfinite(pos).all(axis=(1, 2))
-        return tgt, vis, "markers"
-    if seq.joints_cam is not None:
+        source = "markers"
+    elif seq.joints_cam is not None:
         idx = [JOINT_NAMES.index(j) for j in END_EFFECTORS]
-        return seq.joints_cam[:, idx, :].copy(), np.ones((f, 5), dtype=bool), "joints"
-    return np.full((f, 5, 3), np.nan), np.zeros((f, 5), dtype=bool), "none"
+        tgt, vis, source = seq.joints_cam[:, idx, :].copy(), np.ones((f, 5), dtype=bool), "joints"
+    else:
+        return np.full((f, 5, 3), np.nan), np.zeros((f, 5), dtype=bool), "none"
+    if in_image:
+        vis &= targets_in_image(tgt, seq.camera)
+    return tgt, vis, source
 
 
 # ---------------------------------------------------------------------------------------
@@ -415,21 +464,34 @@ class JointError:
 
 
 class FeatureAccuracy:
-    """Share of frames whose first five extrema match the end effectors (§4, 86.1 %)."""
+    """Share of frames whose first five extrema match the end effectors (§4, 86.1 %).
+
+    A frame counts when the five end-effector markers are visible to the mocap ring and
+    inside the depth image (:func:`end_effector_targets`); ``n_outside_image`` says how
+    many frames the image rule excluded.
+    """
 
     name = "feature_accuracy"
 
     def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        tgt, vis, source = end_effector_targets(seq)
+        tgt, seen, source = end_effector_targets(seq, in_image=False)
+        vis = seen & targets_in_image(tgt, seq.camera)
         out = feature_accuracy(result.extrema_cam, tgt, vis)
         out.pop("frame_correct")
         out["targets"] = source
+        out["n_outside_image"] = int((seen.all(axis=1) & ~vis.all(axis=1)).sum())
         return out
 
     def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
         n = sum(int(d["n_frames"]) for d in per_sequence)
         ok = sum(int(d["n_correct"]) for d in per_sequence)
-        return {"share": ok / n if n else None, "n_frames": n, "n_correct": ok}
+        out = sum(int(d.get("n_outside_image", 0)) for d in per_sequence)
+        return {
+            "share": ok / n if n else None,
+            "n_frames": n,
+            "n_correct": ok,
+            "n_outside_image": out,
+        }
 
 
 class VoteShare:

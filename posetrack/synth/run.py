@@ -13,7 +13,7 @@ from posetrack.camera import Camera, camera_profile
 from posetrack.config import params_from_mapping
 from posetrack.errors import ConfigError
 from posetrack.io.atomic import write_text_atomic
-from posetrack.io.sequence import write_sequence
+from posetrack.io.sequence import Sequence, write_sequence
 from posetrack.mocap.load import find_motion_files, load_motion
 from posetrack.mocap.motion import Motion
 from posetrack.progress import Progress
@@ -23,7 +23,19 @@ from posetrack.synth.sensor import SensorParams, sensor_profile
 from posetrack.synth.suites import SuiteEntry, procedural_as_motion, suite_entries
 from posetrack.synth.synthesize import SynthParams, synthesize
 
-__all__ = ["SynthJob", "jobs_for_motions", "jobs_for_suite", "render_jobs", "sensor_for"]
+__all__ = [
+    "SHORT_FRAMES",
+    "SynthJob",
+    "jobs_for_motions",
+    "jobs_for_suite",
+    "manifest_entry",
+    "render_jobs",
+    "sensor_for",
+]
+
+#: A sequence with fewer rendered frames than this is marked ``"short"`` in the manifest:
+#: too short to judge a tracker on its own.
+SHORT_FRAMES = 30
 
 
 @dataclass(frozen=True)
@@ -101,6 +113,65 @@ def _load(motion: str) -> Motion:
     return load_motion(motion)
 
 
+def manifest_entry(job: SynthJob, seq: Sequence, motion: Motion, file_name: str) -> dict[str, Any]:
+    """The ``suite.json`` record of one rendered sequence.
+
+    Parameters
+    ----------
+    job : SynthJob
+    seq : Sequence
+        The rendered sequence (its ``synth_config["placement"]`` says what was chosen).
+    motion : Motion
+        Its source motion.
+    file_name : str
+        The sequence file's name.
+
+    Returns
+    -------
+    dict
+        Name, file, motion, camera, frames (rendered), ``recording_s`` (the whole
+        recording's length), ``frames_available`` (after ``start_s`` and
+        ``max_seconds``), ``kept_share``, ``body_in_image_share``,
+        ``heading_range_deg``, the placement, ``short`` (fewer than
+        :data:`SHORT_FRAMES` frames) and a ``note`` that says so, actor, seed.
+    """
+    place = seq.synth_config.get("placement", {})
+    frames = int(seq.frame_times_s.shape[0])
+    fps = job.camera.fps
+    short = frames < SHORT_FRAMES
+    note = job.note
+    rec_s = (motion.n_frames - 1) / motion.source.fps
+    if short:
+        note = (
+            f"{note}; short: {frames} frames ({frames / fps:.2f} s at {fps:g} fps) rendered "
+            f"from a {rec_s:.2f} s recording, too few to judge the tracker alone (read it "
+            "together with the other sequences)"
+        ).lstrip("; ")
+    return {
+        "name": job.name,
+        "file": file_name,
+        "motion": job.motion,
+        "camera": job.camera.name,
+        "frames": frames,
+        "recording_s": rec_s,
+        "frames_available": place.get("frames_available"),
+        "kept_share": place.get("kept_share"),
+        "first_resampled_frame": place.get("first_resampled_frame"),
+        "start_s": job.params.start_s,
+        "max_seconds": job.params.max_seconds,
+        "body_in_image_share": place.get("body_in_image_share"),
+        "markers_in_image_share": place.get("markers_in_image_share"),
+        "heading_deg": job.params.heading_deg,
+        "heading_range_deg": place.get("heading_range_deg"),
+        "root_distance_m": place.get("root_distance_m"),
+        "camera_eye_m": place.get("camera_eye_m"),
+        "short": short,
+        "note": note,
+        "actor": dataclasses.asdict(job.params.actor),
+        "seed": job.params.seed,
+    }
+
+
 def render_jobs(
     jobs: list[SynthJob],
     out_dir: str | Path,
@@ -148,19 +219,7 @@ def render_jobs(
         path = out / f"{job.name}.h5"
         write_sequence(seq, path)
         written.append(path)
-        manifest.append(
-            {
-                "name": job.name,
-                "file": path.name,
-                "motion": job.motion,
-                "camera": job.camera.name,
-                "frames": int(seq.frame_times_s.shape[0]),
-                "note": job.note,
-                "heading_deg": job.params.heading_deg,
-                "actor": dataclasses.asdict(job.params.actor),
-                "seed": job.params.seed,
-            }
-        )
+        manifest.append(manifest_entry(job, seq, motion, path.name))
     doc = {
         "kind": "posetrack-synth-manifest",
         "suite": suite,

@@ -1,9 +1,10 @@
 """The project's benchmark suites (documented in ``datasets/SUITES.md``).
 
 ``standard``: every motion of the CMU ``heldout/`` folder (subjects absent from the
-training files) at the SR4000 and at the Kinect v1, plus four ``train/`` motions with
-other actors and turned bodies: 12 sequences with fast motion (kick, runs, jumps) and
-headings up to ±40°.  ``quick``: two short SR4000 sequences for tests and CI.
+training files) at the SR4000 and at the Kinect v1, crossing the view at 45°, plus five
+``train/`` motions with other actors and turned bodies: 13 sequences with fast motion
+(kick, runs, jumps) and turns (a spin of more than 360°).  ``quick``: two short SR4000
+sequences for tests and CI.
 ``procedural``: the fallback when no CMU files are at hand (posetrack's own motions).
 """
 
@@ -58,25 +59,61 @@ def _p(**kw: float) -> SynthParams:
     return SynthParams(**kw)  # type: ignore[arg-type]
 
 
-_HELDOUT = (
-    ("kick", "heldout/11/11_01.amc", "soccer kick (fast leg motion)"),
-    ("walk", "heldout/16/16_15.amc", "walk towards the camera"),
-    ("run", "heldout/141/141_01.amc", "run (short, fast)"),
-    ("jumps", "heldout/141/141_04.amc", "jumps over distances (fast, whole body)"),
+# The heldout motions travel (3 to 4 m of path).  Each crosses the view diagonally towards
+# the camera (heading +45° at the SR4000, −45° at the Kinect) and is cut to the window of
+# the recording that the camera holds whole within 4.5 m (SUITES.md, "Placement"):
+# (name, motion, note, {camera: (start_s, max_seconds)}).
+_HELDOUT: tuple[tuple[str, str, str, dict[str, tuple[float, float]]], ...] = (
+    (
+        "kick",
+        "heldout/11/11_01.amc",
+        "soccer kick (fast leg motion)",
+        {"sr4000": (2.9, 2.0), "kinect1": (1.9, 3.1)},
+    ),
+    (
+        "walk",
+        "heldout/16/16_15.amc",
+        "walk, diagonally towards the camera",
+        {"sr4000": (1.8, 2.1), "kinect1": (0.3, 2.8)},
+    ),
+    (
+        "run",
+        "heldout/141/141_01.amc",
+        "run (short, fast)",
+        {"sr4000": (0.2, 0.5), "kinect1": (0.1, 0.6)},
+    ),
+    (
+        "jumps",
+        "heldout/141/141_04.amc",
+        "jumps over distances (fast, whole body)",
+        {"sr4000": (0.0, 3.2), "kinect1": (0.0, 3.4)},
+    ),
 )
+_HEADING_DEG = {"sr4000": 45.0, "kinect1": -45.0}
+
+
+def _heldout(cam: str) -> tuple[SuiteEntry, ...]:
+    return tuple(
+        SuiteEntry(
+            f"{n}_{cam}",
+            path,
+            cam,
+            _p(heading_deg=_HEADING_DEG[cam], start_s=win[cam][0], max_seconds=win[cam][1]),
+            note,
+        )
+        for n, path, note, win in _HELDOUT
+    )
+
 
 SUITES: dict[str, tuple[SuiteEntry, ...]] = {
     "standard": (
-        *(
-            SuiteEntry(f"{n}_{cam}", path, cam, _p(max_seconds=15.0), note)
-            for cam in ("sr4000", "kinect1")
-            for n, path, note in _HELDOUT
-        ),
+        *_heldout("sr4000"),
+        *_heldout("kinect1"),
         SuiteEntry(
             "run09_turned30_sr4000",
             "train/09/09_06.amc",
             "sr4000",
-            _p(heading_deg=30.0, max_seconds=15.0, **_ACTOR_B),
+            _p(heading_deg=30.0, max_seconds=0.6, **_ACTOR_B),
             "run, smaller actor, body turned 30° left",
         ),
         SuiteEntry(
@@ -91,18 +128,31 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
             "train/135/135_06.amc",
             "kinect1",
             _p(heading_deg=20.0, max_seconds=10.0, **_ACTOR_B),
-            "karate kata (punches, kicks, turns), turned 20°",
+            "karate kata (punches, kicks, turns through 220°), mean heading 20°",
         ),
         SuiteEntry(
             "dance_turned-40_sr4000",
             "train/131/131_04.amc",
             "sr4000",
-            _p(heading_deg=-40.0, max_seconds=10.0),
-            "dance (fast arm gestures), turned 40° right",
+            _p(heading_deg=-40.0, max_seconds=5.9),
+            "dance (fast arm gestures, turns through 210°), mean heading −40°",
+        ),
+        SuiteEntry(
+            "turn_sr4000",
+            "train/131/131_04.amc",
+            "sr4000",
+            _p(heading_deg=-30.0, start_s=4.8, max_seconds=2.6, **_ACTOR_C),
+            "a hopping spin of more than a full turn (470°), heavier actor",
         ),
     ),
     "quick": (
-        SuiteEntry("walk_sr4000", "heldout/16/16_15.amc", "sr4000", _p(max_seconds=2.0), "walk"),
+        SuiteEntry(
+            "walk_sr4000",
+            "heldout/16/16_15.amc",
+            "sr4000",
+            _p(heading_deg=45.0, max_seconds=2.0),
+            "walk, diagonally towards the camera",
+        ),
         SuiteEntry(
             "jumps_turned20_sr4000",
             "heldout/141/141_04.amc",
@@ -112,7 +162,13 @@ SUITES: dict[str, tuple[SuiteEntry, ...]] = {
         ),
     ),
     "procedural": (
-        SuiteEntry("p_walk_sr4000", "procedural:walk", "sr4000", _p(max_seconds=4.0), "walk"),
+        SuiteEntry(
+            "p_walk_sr4000",
+            "procedural:walk",
+            "sr4000",
+            _p(heading_deg=45.0, max_seconds=2.0),
+            "walk, diagonally towards the camera",
+        ),
         SuiteEntry("p_kick_sr4000", "procedural:kick", "sr4000", _p(max_seconds=4.0), "kick"),
         SuiteEntry("p_jacks_kinect1", "procedural:jacks", "kinect1", _p(max_seconds=4.0), "jacks"),
         SuiteEntry(

@@ -7,9 +7,14 @@ Steps per motion
    ``y = 0``), turn the motion about the vertical so that its mean heading faces the
    camera plus ``heading_deg``, and centre its root path on the world origin.  The
    motion's own root path (walking, jumping, turning) is kept.
-3. Place the camera on the +Z side at ``distance_m`` from the origin, ``camera_height_m``
-   above the floor, looking at the actor's mid height; the scene's back wall stands
-   behind the actor (:mod:`posetrack.synth.scene`).
+3. Place the camera (:func:`frame_window`): level (optical axis horizontal, along −Z),
+   at the height and the position on the floor from which the whole mesh of every frame
+   lies inside the image (less ``image_margin_px``) and the root stays between
+   ``min_distance_m`` and ``max_distance_m`` from the camera; the nearest such position
+   wins.  Where no position holds every frame, the longest run of frames that one
+   position holds is rendered.  The rendered frames' root path is then centred on the
+   world origin again, so that the scene's back wall stands behind the actor
+   (:mod:`posetrack.synth.scene`).
 4. Per frame: skin the actor's mesh (a body shape that differs from the tracker's
    model), rasterise it over the static background, convert to the camera's depth kind,
    apply the sensor effects (:mod:`posetrack.synth.sensor`).
@@ -62,10 +67,30 @@ from posetrack.synth.sensor import SensorParams, apply_sensor
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["MocapRing", "SynthParams", "frame_window", "place_motion", "synthesize"]
+__all__ = [
+    "MAX_HEADING_DEG",
+    "MocapRing",
+    "PlacedMotion",
+    "Placement",
+    "SynthParams",
+    "frame_bounds",
+    "frame_window",
+    "heading_range_deg",
+    "place_in_view",
+    "place_motion",
+    "points_in_image",
+    "synthesize",
+]
+
+#: Frames skinned at a time.
+_CHUNK = 64
 
 #: The default actor differs from the tracker's model: 5 % taller, 10 % wider.
 DEFAULT_ACTOR = BodyShape(height_scale=1.05, girth_scale=1.10)
+
+
+#: Largest ``|heading_deg|``, degrees.
+MAX_HEADING_DEG = 45.0
 
 
 @dataclass(frozen=True)
@@ -79,14 +104,20 @@ class SynthParams:
         The actor's body shape (:class:`BodyShape` fields; default: 5 % taller and 10 %
         wider than the tracker's model).
     heading_deg : float
-        The actor's heading relative to facing the camera, degrees, within ±45.
-    distance_m : float
-        Camera distance from the centre of the actor's root path, metres, within [2, 4].
+        The actor's mean heading relative to facing the camera, degrees, within ±45
+        (positive: turned towards the actor's left).  A straight walk moves along its
+        heading, so a non-zero heading also turns its path across the view.
     min_distance_m, max_distance_m : float
-        Frames whose root is nearer or farther than these (along the camera's horizontal
-        axis) are cut; the longest run of frames in between is rendered.
-    camera_height_m : float
-        Height of the camera above the floor, metres.
+        The actor's root stays this far from the camera, metres: at least
+        ``min_distance_m`` along the optical axis, at most ``max_distance_m`` over the
+        floor (``0.5 <= min <= max <= 10``).  Frames that no camera position holds
+        within these bounds (and with the whole body in view) are not rendered.
+    camera_height_m : float or None
+        Height of the (level) camera above the floor, metres, within [0.2, 3]; ``None``:
+        the height from which the body's vertical extent fits nearest.
+    image_margin_px : float
+        The placement keeps every mesh vertex at least this far inside the image
+        border, pixels, within [0, 20].
     start_s : float
         Skip this much of the motion, seconds.
     max_seconds : float or None
@@ -114,10 +145,10 @@ class SynthParams:
     actor_leg_length: float = 1.0
     actor_torso_length: float = 1.0
     heading_deg: float = 0.0
-    distance_m: float = 3.2
     min_distance_m: float = 2.0
-    max_distance_m: float = 4.0
-    camera_height_m: float = 1.0
+    max_distance_m: float = 4.5
+    camera_height_m: float | None = None
+    image_margin_px: float = 2.0
     start_s: float = 0.0
     max_seconds: float | None = None
     n_mocap_cameras: int = 8
@@ -145,15 +176,22 @@ class SynthParams:
             self.actor  # noqa: B018  (validates the shape)
         except ValueError as exc:
             raise ConfigError(f"synth actor: {exc}") from exc
-        if not -45.0 <= self.heading_deg <= 45.0:
-            raise ConfigError(f"synth heading_deg must be within ±45, got {self.heading_deg}")
-        if not 2.0 <= self.distance_m <= 4.0:
-            raise ConfigError(f"synth distance_m must be within [2, 4], got {self.distance_m}")
-        if not self.min_distance_m <= self.distance_m <= self.max_distance_m:
-            raise ConfigError("synth needs min_distance_m <= distance_m <= max_distance_m")
-        if not 0.2 <= self.camera_height_m <= 3.0:
+        if not -MAX_HEADING_DEG <= self.heading_deg <= MAX_HEADING_DEG:
+            raise ConfigError(
+                f"synth heading_deg must be within ±{MAX_HEADING_DEG:g}, got {self.heading_deg}"
+            )
+        if not 0.5 <= self.min_distance_m <= self.max_distance_m <= 10.0:
+            raise ConfigError(
+                "synth needs 0.5 <= min_distance_m <= max_distance_m <= 10, got "
+                f"{self.min_distance_m} and {self.max_distance_m}"
+            )
+        if self.camera_height_m is not None and not 0.2 <= self.camera_height_m <= 3.0:
             raise ConfigError(
                 f"synth camera_height_m must be in [0.2, 3], got {self.camera_height_m}"
+            )
+        if not 0.0 <= self.image_margin_px <= 20.0:
+            raise ConfigError(
+                f"synth image_margin_px must be within [0, 20], got {self.image_margin_px}"
             )
         if self.start_s < 0 or (self.max_seconds is not None and self.max_seconds <= 0):
             raise ConfigError("synth start_s must be >= 0 and max_seconds > 0")
@@ -212,66 +250,278 @@ def place_motion(
     return th
 
 
-def _longest_run(ok: NDArray[np.bool_]) -> tuple[int, int]:
-    """Start and end (exclusive) of the longest run of True."""
-    best = (0, 0)
-    start = -1
-    for k, flag in enumerate([*ok.tolist(), False]):
-        if flag and start < 0:
-            start = k
-        elif not flag and start >= 0:
-            if k - start > best[1] - best[0]:
-                best = (start, k)
-            start = -1
-    return best
+# ---------------------------------------------------------------------------------------
+# camera placement
+#
+# The camera is level and looks along −Z from (e, h, s) (world frame: X right in the
+# image, Y up).  A world point (X, Y, Z) is then at camera x = X − e, y = h − Y,
+# z = s − Z, and it lies inside the image (inset by the margin) when
+#     −left·z <= x <= right·z   and   −up·z <= y <= down·z,
+# with ``left`` ... ``down`` the tangents of the inset image borders (_view_tangents).
+# Each inequality is linear in (e, h, s), so a set of frames fits the view exactly when
+#     e <= P + left·s,   e >= Q − right·s,   s >= U − h/up,   s >= D + h/down,
+# with P = min(X − left·Z), Q = max(X + right·Z), U = max(Z + Y/up), D = max(Z − Y/down)
+# over all its vertices (frame_bounds: these four per frame; a window takes min / max).
+# The nearest camera is the smallest s that satisfies them together with the distance
+# bounds of the root; the best height makes the two vertical bounds equal.  Among the
+# positions e left at that s the one with the smallest largest root distance wins.  A
+# sub-window of a window that fits practically always fits too (its camera may step
+# nearer, and sideways by at most ``left`` or ``right`` times that step), so the longest
+# window is found by two pointers.
 
 
-def frame_window(
-    root_m: FloatArray, camera: Camera, params: SynthParams, *, height_m: float = 1.75
-) -> tuple[slice, float]:
-    """Frames to render and the camera distance that keeps the most of them in range.
+def _view_tangents(camera: Camera, margin_px: float) -> tuple[float, float, float, float]:
+    """Tangents of the image borders inset by ``margin_px``: left, right, up, down."""
+    left = (camera.cx - (-0.5 + margin_px)) / camera.fx
+    right = ((camera.width - 0.5 - margin_px) - camera.cx) / camera.fx
+    up = (camera.cy - (-0.5 + margin_px)) / camera.fy
+    down = ((camera.height - 0.5 - margin_px) - camera.cy) / camera.fy
+    if min(left, right, up, down) <= 0:
+        raise ConfigError(
+            f"synth image_margin_px = {margin_px} leaves no image of camera {camera.name!r}"
+        )
+    return left, right, up, down
 
-    The actor's root must stay between ``min_distance_m`` and ``max_distance_m`` from the
-    camera (along its horizontal axis) and inside the horizontal field of view with a
-    margin of 0.3 m; and, where the range allows it (leaving at least 1 m of it), far
-    enough for a body of ``height_m`` to fit the vertical field of view.  The camera is slid
-    along its axis (from ``distance_m`` towards
-    either end of the allowed range) to keep the longest run of frames; among equally
-    long runs the distance closest to ``distance_m`` wins.
+
+def points_in_image(
+    points_cam: NDArray[np.floating], camera: Camera, *, margin_px: float = 0.0
+) -> NDArray[np.bool_]:
+    """Which camera-frame points project inside the image.
 
     Parameters
     ----------
-    root_m : (F, 3) float
-        Root positions of the placed motion, world frame (camera on the +Z side).
+    points_cam : (..., 3) float
+        Points, metres, camera frame.
     camera : Camera
-    params : SynthParams
-    height_m : float
-        The actor's standing height, metres.
+    margin_px : float
+        Required distance from the image border, pixels (0: anywhere on the image, whose
+        border runs half a pixel outside the outer pixel centres).
 
     Returns
     -------
-    frames : slice
-    distance_m : float
+    (...) bool
+        True where the point is in front of the camera and inside the (inset) image.
+
+    Examples
+    --------
+    >>> from posetrack.camera import camera_profile
+    >>> cam = camera_profile("sr4000")
+    >>> points_in_image(np.array([[0.0, 0.0, 3.0], [2.0, 0.0, 3.0]]), cam).tolist()
+    [True, False]
     """
-    tan_h = (camera.width / 2) / camera.fx
-    tan_v = (camera.height / 2) / camera.fy
-    hi = params.max_distance_m
-    full_view = (0.5 * height_m) / tan_v
-    lo = max(params.min_distance_m, min(full_view, hi - 1.0))
-    best: tuple[int, float, slice] | None = None
-    for d in np.linspace(lo, hi, 41):
-        dist = d - root_m[:, 2]
-        ok = (dist >= lo) & (dist <= hi) & (np.abs(root_m[:, 0]) <= dist * tan_h - 0.3)
-        a, b = _longest_run(ok)
-        key = (b - a, -abs(d - params.distance_m))
-        if best is None or key > (best[0], -abs(best[1] - params.distance_m)):
-            best = (b - a, float(d), slice(a, b))
-    assert best is not None
-    if best[0] == 0:
+    p = np.asarray(points_cam, dtype=np.float64)
+    z = p[..., 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = camera.fx * p[..., 0] / z + camera.cx
+        v = camera.fy * p[..., 1] / z + camera.cy
+    lo = -0.5 + margin_px
+    out: NDArray[np.bool_] = (
+        (z > 0)
+        & (u >= lo)
+        & (u <= camera.width - 0.5 - margin_px)
+        & (v >= lo)
+        & (v <= camera.height - 0.5 - margin_px)
+    )
+    return out
+
+
+def frame_bounds(
+    vertices_m: NDArray[np.floating], camera: Camera, *, margin_px: float = 0.0
+) -> FloatArray:
+    """Per frame, the four numbers that decide where a level camera sees all vertices.
+
+    Parameters
+    ----------
+    vertices_m : (F, V, 3) float
+        The posed mesh of each frame, world frame (Y up), metres.
+    camera : Camera
+    margin_px : float
+        Inset of the image border, pixels.
+
+    Returns
+    -------
+    (F, 4) float64
+        ``P, Q, U, D`` of each frame, metres (see the comment block above): a level
+        camera at ``(e, h, s)`` looking along −Z sees every vertex of the frame inside
+        the inset image when ``e <= P + left·s``, ``e >= Q − right·s``,
+        ``s >= U − h/up`` and ``s >= D + h/down``.
+    """
+    v = np.asarray(vertices_m, dtype=np.float64)
+    left, right, up, down = _view_tangents(camera, margin_px)
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out: FloatArray = np.stack(
+        [
+            (x - left * z).min(axis=-1),
+            (x + right * z).max(axis=-1),
+            (z + y / up).max(axis=-1),
+            (z - y / down).max(axis=-1),
+        ],
+        axis=-1,
+    )
+    return out
+
+
+@dataclass(frozen=True)
+class Placement:
+    """Where the camera stands and which frames it renders (:func:`frame_window`).
+
+    Attributes
+    ----------
+    frames : slice
+        The rendered frames (a run of the placed motion's frames).
+    eye_m : (3,) tuple of float
+        The camera's centre of projection, world frame of the placed motion, metres; the
+        camera is level and looks along −Z.
+    root_distance_m : (2,) tuple of float
+        Smallest and largest distance over the floor from the camera to the root over the
+        rendered frames, metres.
+    """
+
+    frames: slice
+    eye_m: tuple[float, float, float]
+    root_distance_m: tuple[float, float]
+
+    @property
+    def n_frames(self) -> int:
+        """Number of rendered frames."""
+        return int(self.frames.stop - self.frames.start)
+
+
+def _golden_min(f: Any, lo: float, hi: float, *, iterations: int = 60) -> float:
+    """Minimiser of a convex function of one variable on [lo, hi] (golden section)."""
+    g = (math.sqrt(5.0) - 1.0) / 2.0
+    a, b = lo, hi
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        if b - a < 1e-7:
+            break
+        if fc <= fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+    return 0.5 * (a + b)
+
+
+def _place_window(
+    bounds: FloatArray,
+    root_m: FloatArray,
+    tangents: tuple[float, float, float, float],
+    params: SynthParams,
+) -> tuple[float, float, float, float] | None:
+    """Nearest camera ``(e, h, s)`` and its largest root distance for a set of frames,
+    or ``None`` when the root leaves ``max_distance_m`` from there."""
+    left, right, up, down = tangents
+    p = float(bounds[:, 0].min())
+    q = float(bounds[:, 1].max())
+    u = float(bounds[:, 2].max())
+    dd = float(bounds[:, 3].max())
+    if params.camera_height_m is None:
+        h = min(3.0, max(0.2, (u - dd) / (1.0 / up + 1.0 / down)))
+    else:
+        h = params.camera_height_m
+    s = max(
+        (q - p) / (left + right),
+        u - h / up,
+        dd + h / down,
+        float(root_m[:, 2].max()) + params.min_distance_m,
+    )
+    e_lo, e_hi = q - right * s, p + left * s
+    dx = root_m[:, 0]
+    dz = s - root_m[:, 2]
+
+    def far(e: float) -> float:
+        return float(np.sqrt(((dx - e) ** 2 + dz**2).max()))
+
+    e = _golden_min(far, e_lo, max(e_lo, e_hi))
+    worst = far(e)
+    if worst > params.max_distance_m:
+        return None
+    return e, h, s, worst
+
+
+def frame_window(
+    bounds: NDArray[np.floating],
+    root_m: NDArray[np.floating],
+    camera: Camera,
+    params: SynthParams,
+) -> Placement:
+    """The camera position and the frames it renders (comment block above).
+
+    The longest run of frames that one level camera sees whole (every vertex inside the
+    image less ``params.image_margin_px``), with the root between ``min_distance_m``
+    (along the optical axis) and ``max_distance_m`` (over the floor) from the camera;
+    the earliest such run when several are equally long.  The camera stands as near as
+    that allows; sideways, where its largest root distance is smallest; at
+    ``camera_height_m``, or where the body's vertical extent fits nearest.
+
+    Parameters
+    ----------
+    bounds : (F, 4) float
+        :func:`frame_bounds` of the placed motion (with ``params.image_margin_px``).
+    root_m : (F, 3) float
+        Root positions of the placed motion, world frame, metres.
+    camera : Camera
+    params : SynthParams
+
+    Returns
+    -------
+    Placement
+
+    Raises
+    ------
+    ConfigError
+        When not even one frame fits.
+    """
+    bnd = np.asarray(bounds, dtype=np.float64)
+    root = np.asarray(root_m, dtype=np.float64)
+    tangents = _view_tangents(camera, params.image_margin_px)
+    n = bnd.shape[0]
+    best = (0, 0)
+    b = 0
+    for a in range(n):
+        b = max(b, a)
+        while b < n and _place_window(bnd[a : b + 1], root[a : b + 1], tangents, params):
+            b += 1
+        if b - a > best[1] - best[0]:
+            best = (a, b)
+        if b == n:
+            break
+    a, b = best
+    fit = _place_window(bnd[a:b], root[a:b], tangents, params) if b > a else None
+    if fit is None:
         raise ConfigError(
-            f"no frame of the motion stays within {lo}-{hi} m of the camera and in its view"
+            f"no frame of the motion fits the view of camera {camera.name!r} within "
+            f"{params.min_distance_m}-{params.max_distance_m} m"
         )
-    return best[2], best[1]
+    e, h, s, worst = fit
+    near = float(np.hypot(root[a:b, 0] - e, s - root[a:b, 2]).min())
+    return Placement(slice(a, b), (e, h, s), (near, worst))
+
+
+def heading_range_deg(theta: NDArray[np.floating]) -> tuple[float, float]:
+    """Smallest and largest heading of a motion, unwrapped, degrees.
+
+    Parameters
+    ----------
+    theta : (F, N_DOF) float
+        The placed motion (heading 0 faces +Z, i.e. a camera on the +Z side).
+
+    Returns
+    -------
+    (float, float)
+        Minimum and maximum of the root yaw unwrapped over the frames (so a full turn
+        spans 360°), offset by a whole number of turns so that the first frame lies in
+        (−180°, 180°].
+    """
+    yaw = np.unwrap(np.asarray(theta, dtype=np.float64)[:, 3])
+    yaw -= 2 * np.pi * np.round((yaw[0] - np.angle(np.exp(1j * yaw[0]))) / (2 * np.pi))
+    deg = np.degrees(yaw)
+    return float(deg.min()), float(deg.max())
 
 
 @numba.njit(cache=True)
@@ -423,6 +673,94 @@ class MocapRing:
         return out
 
 
+@dataclass(frozen=True, eq=False)
+class PlacedMotion:
+    """A motion placed in front of the camera, cut to the frames that are rendered.
+
+    Attributes
+    ----------
+    theta : (F, N_DOF) float64
+        The rendered frames' poses, world frame: on the floor, turned, their root path
+        centred on the origin.
+    source_index : (F,) float64
+        Frame index into the source motion of each rendered frame (fractional where
+        resampled).
+    camera_pose : CameraPose
+        World → camera transform of the level camera.
+    placement : Placement
+        What :func:`frame_window` chose (its ``eye_m`` before the re-centring).
+    frames_available : int
+        Frames of the motion after ``start_s`` and ``max_seconds``, before the placement.
+    first_frame : int
+        Index of the first rendered frame in the resampled motion.
+    """
+
+    theta: FloatArray
+    source_index: FloatArray
+    camera_pose: CameraPose
+    placement: Placement
+    frames_available: int
+    first_frame: int
+
+
+def place_in_view(
+    motion: Motion, camera: Camera, params: SynthParams, skeleton: Skeleton, mesh: BodyMesh
+) -> PlacedMotion:
+    """Steps 1 to 3 of the module docstring: resample, cut, place, choose the frames.
+
+    Parameters
+    ----------
+    motion : Motion
+    camera : Camera
+        Its ``fps`` sets the frame rate.
+    params : SynthParams
+    skeleton, mesh : Skeleton, BodyMesh
+        The actor.
+
+    Returns
+    -------
+    PlacedMotion
+
+    Raises
+    ------
+    ConfigError
+        When ``start_s`` leaves no frames or no frame fits the view.
+    """
+    theta, src_idx = resample_theta(motion.theta, motion.source.fps, camera.fps)
+    first = round(params.start_s * camera.fps)
+    last = (
+        theta.shape[0]
+        if params.max_seconds is None
+        else first + round(params.max_seconds * camera.fps)
+    )
+    theta, src_idx = theta[first:last], src_idx[first:last]
+    if theta.shape[0] < 1:
+        raise ConfigError(
+            f"{motion.source.path}: synth start_s = {params.start_s} leaves no frames"
+        )
+    available = int(theta.shape[0])
+    theta = place_motion(theta, skeleton, mesh, params.heading_deg)
+    bounds = np.concatenate(
+        [
+            frame_bounds(
+                skin(theta[s : s + _CHUNK], skeleton, mesh),
+                camera,
+                margin_px=params.image_margin_px,
+            )
+            for s in range(0, available, _CHUNK)
+        ]
+    )
+    place = frame_window(bounds, theta[:, 0:3], camera, params)
+    keep = place.frames
+    theta, src_idx = theta[keep], src_idx[keep]
+    # the rendered part of the path centred on the origin: the wall stands behind it
+    centre = np.array([theta[:, 0].mean(), 0.0, theta[:, 2].mean()])
+    theta[:, 0:3] -= centre
+    eye = np.array(place.eye_m) - centre
+    pose = CameraPose.from_look_at(eye, eye - np.array([0.0, 0.0, 1.0]))
+    return PlacedMotion(theta, src_idx, pose, place, available, first + keep.start)
+
+
 def synthesize(
     motion: Motion,
     camera: Camera,
@@ -457,29 +795,11 @@ def synthesize(
     Sequence
     """
     rng = np.random.default_rng([params.seed, zlib.crc32(name.encode("utf-8"))])
-    theta, src_idx = resample_theta(motion.theta, motion.source.fps, camera.fps)
-    first = round(params.start_s * camera.fps)
-    last = (
-        theta.shape[0]
-        if params.max_seconds is None
-        else first + round(params.max_seconds * camera.fps)
-    )
-    theta, src_idx = theta[first:last], src_idx[first:last]
-    if theta.shape[0] < 1:
-        raise ConfigError(
-            f"{motion.source.path}: synth start_s = {params.start_s} leaves no frames"
-        )
     actor = default_skeleton(params.actor)
     mesh = build_mesh(actor)
-    theta = place_motion(theta, actor, mesh, params.heading_deg)
-    rest = actor.rest_joints()
-    stature = float(rest[:, 1].max() - rest[:, 1].min())
-    keep, distance = frame_window(theta[:, 0:3], camera, params, height_m=stature)
-    theta, src_idx = theta[keep], src_idx[keep]
+    placed = place_in_view(motion, camera, params, actor, mesh)
+    theta, src_idx, pose = placed.theta, placed.source_index, placed.camera_pose
     f = theta.shape[0]
-    eye = np.array([0.0, params.camera_height_m, distance])
-    target = np.array([0.0, 0.9 * params.actor.height_scale, 0.0])
-    pose = CameraPose.from_look_at(eye, target)
     bg_z = render_background(camera, scene, pose)
     background = render_depth(camera, scene, pose).astype(np.float32)
     markers_v = marker_vertices(mesh)
@@ -488,11 +808,13 @@ def synthesize(
     depth = np.empty((f, camera.height, camera.width), dtype=np.float32)
     markers = np.empty((f, len(markers_v), 3))
     visible = np.empty((f, len(markers_v)), dtype=bool)
+    body_in = np.empty(f, dtype=bool)
+    back_z = np.inf
     joints_w, _ = forward_kinematics(theta, actor)
-    chunk = 64
-    for s in range(0, f, chunk):
-        e = min(f, s + chunk)
+    for s in range(0, f, _CHUNK):
+        e = min(f, s + _CHUNK)
         verts_w = skin(theta[s:e], actor, mesh)
+        back_z = min(back_z, float(verts_w[..., 2].min()))
         for k in range(e - s):
             vw = verts_w[k]
             vc = pose.to_camera(vw)
@@ -501,19 +823,34 @@ def synthesize(
             clean = zbuffer_to_depth(z, camera, max_range_m=scene.max_range_m)
             depth[s + k] = apply_sensor(clean, camera, sensor, rng)
             markers[s + k] = vc[markers_v]
+            body_in[s + k] = points_in_image(vc, camera).all()
             visible[s + k] = ring.visible(vw, faces, markers_v, joints_w[s + k, 0])
         report(progress, f"rendering {name}", e, f)
+    if scene.wall and back_z <= -scene.wall_distance_m:
+        raise ConfigError(
+            f"{name}: the actor reaches {-back_z:.2f} m behind the centre of its path, into "
+            f"the back wall (scene wall_distance_m = {scene.wall_distance_m})"
+        )
     visible &= rng.random(visible.shape) >= params.marker_dropout_prob
     joints_cam = pose.to_camera(joints_w)
     src_frames = motion.source.frame_numbers[
         np.clip(np.rint(src_idx).astype(np.int64), 0, motion.n_frames - 1)
     ]
+    eye = pose.eye_world
     config = {
         "synth": asdict(params),
         "placement": {
-            "camera_distance_m": distance,
-            "first_resampled_frame": first + keep.start,
+            "camera_eye_m": [float(x) for x in eye],
+            "camera_height_m": float(eye[1]),
+            "camera_pitch_deg": 0.0,
+            "root_distance_m": list(placed.placement.root_distance_m),
+            "frames_available": placed.frames_available,
+            "first_resampled_frame": placed.first_frame,
             "frames": f,
+            "kept_share": f / placed.frames_available,
+            "body_in_image_share": float(body_in.mean()),
+            "markers_in_image_share": float(points_in_image(markers, camera).all(axis=1).mean()),
+            "heading_range_deg": list(heading_range_deg(theta)),
         },
         "sensor": asdict(sensor),
         "scene": asdict(scene),

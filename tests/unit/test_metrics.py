@@ -5,12 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from posetrack.body.skeleton import N_DOF, BodyShape
+from posetrack.camera import Camera
 from posetrack.evaluation.metrics import (
     METRICS,
+    FeatureAccuracy,
+    end_effector_targets,
     feature_accuracy,
     marker_error_stats,
+    targets_in_image,
     timing_table,
 )
+from posetrack.io.result import STAGES, TrackResult
+from posetrack.io.sequence import Sequence
 
 
 def _two_frames() -> tuple[np.ndarray, np.ndarray]:
@@ -99,3 +106,82 @@ def test_metric_plugins_have_unique_names() -> None:
     assert len(set(names)) == len(names)
     for m in METRICS:
         assert callable(m.compute) and callable(m.combine)
+
+
+# the five end effectors' markers (LFIN, RFIN, LTOE, RTOE and the four head markers)
+_EE_NAMES = ("LFIN", "RFIN", "LTOE", "RTOE", "LFHD", "RFHD", "LBHD", "RBHD")
+# 8x6 pixels, f = 10 / 11 px: at z = 3 m the image spans x in [-1.2, 1.2] m (u = 10 x / 3
+# + 3.5 within [-0.5, 7.5]) and y in [-0.818, 0.818] m
+_TINY = Camera(8, 6, 10.0, 11.0, 3.5, 2.5, 30.0, "radial", "tiny")
+
+
+def _ee_sequence() -> Sequence:
+    f = 3
+    base = np.array(
+        [
+            [-0.6, 0.0, 3.0], [0.6, 0.0, 3.0], [-0.2, 0.7, 3.0], [0.2, 0.7, 3.0],
+            [-0.05, -0.7, 3.0], [0.05, -0.7, 3.0], [-0.05, -0.7, 3.1], [0.05, -0.7, 3.1],
+        ]
+    )  # fmt: skip
+    markers = np.repeat(base[None], f, axis=0)
+    markers[1, 0, 0] = 1.25  # frame 1: the left hand just outside the image (u = 7.67)
+    markers[2, 0, 0] = 1.19  # frame 2: just inside (u = 7.47, on the outer pixel)
+    return Sequence(
+        name="ee",
+        camera=_TINY,
+        depth_m=np.full((f, 6, 8), 3.5, dtype=np.float32),
+        background_m=np.full((6, 8), 4.5, dtype=np.float32),
+        frame_times_s=np.arange(f) / 30.0,
+        source_files=("x.bvh",),
+        source_frame=np.arange(f, dtype=np.int64),
+        origin="synthetic",
+        body_shape=BodyShape(),
+        markers_cam=markers,
+        marker_visible=np.ones((f, len(_EE_NAMES)), dtype=bool),
+        marker_vertex=np.arange(len(_EE_NAMES), dtype=np.int64),
+        marker_names=_EE_NAMES,
+        joints_cam=np.zeros((f, 20, 3)),
+        theta=np.zeros((f, N_DOF)),
+        camera_rotation=np.diag([1.0, -1.0, -1.0]),
+        camera_translation_m=np.zeros(3),
+    )
+
+
+def test_targets_in_image_border() -> None:
+    pts = np.array([[1.19, 0.0, 3.0], [1.21, 0.0, 3.0], [0.0, 0.0, -3.0], [np.nan, 0.0, 3.0]])
+    assert targets_in_image(pts, _TINY).tolist() == [True, False, False, False]
+
+
+def test_feature_accuracy_excludes_frames_with_a_target_outside_the_image() -> None:
+    seq = _ee_sequence()
+    tgt, vis, source = end_effector_targets(seq)
+    assert source == "markers"
+    # all markers are seen by the mocap ring; only frame 1's left hand leaves the image
+    assert vis.tolist() == [[True] * 5, [False] + [True] * 4, [True] * 5]
+    np.testing.assert_allclose(tgt[0, 4], [0.0, -0.7, 3.05])  # the head: mean of four
+    _, seen, _ = end_effector_targets(seq, in_image=False)
+    assert seen.all()
+    ext = np.full((3, 20, 3), np.nan)
+    ext[:, :5] = tgt[:, ::-1]  # every frame's extrema exact, in another order
+    fa = feature_accuracy(ext, tgt, vis)
+    assert fa["frame_correct"] == [True, None, True]
+    assert fa["n_frames"] == 2 and fa["share"] == pytest.approx(1.0)
+    # the plug-in: the same two frames, and it says why the third does not count
+    res = TrackResult(
+        sequence_name="ee",
+        sequence_file="ee.h5",
+        mode="hybrid",
+        resolution="full",
+        theta=np.zeros((3, N_DOF)),
+        joints_cam=np.zeros((3, 20, 3)),
+        markers_cam=np.zeros((3, len(_EE_NAMES), 3)),
+        winner=np.zeros(3, dtype=np.int8),
+        vote_m=np.zeros((3, 2)),
+        extrema_cam=ext,
+        tracked=np.ones(3, dtype=bool),
+        timing_ms=np.zeros((3, len(STAGES))),
+    )
+    out = FeatureAccuracy().compute(seq, res)
+    assert (out["n_frames"], out["n_correct"], out["n_outside_image"]) == (2, 2, 1)
+    both = FeatureAccuracy().combine([out, out])
+    assert both["n_frames"] == 4 and both["n_outside_image"] == 2

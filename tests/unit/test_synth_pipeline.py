@@ -23,7 +23,6 @@ from posetrack.synth.suites import SUITES, procedural_as_motion
 from posetrack.synth.synthesize import (
     MocapRing,
     SynthParams,
-    frame_window,
     place_motion,
     synthesize,
 )
@@ -74,18 +73,6 @@ def test_place_motion_floor_heading_centre() -> None:
     # the walk's direction turned with it: the path runs along its heading
     step = placed[-1, [0, 2]] - placed[0, [0, 2]]
     assert np.arctan2(step[0], step[1]) == pytest.approx(np.deg2rad(25.0), abs=0.05)
-
-
-def test_frame_window_keeps_longest_run_in_range() -> None:
-    cam = camera_profile("kinect1")
-    params = SynthParams(distance_m=3.0)
-    root = np.zeros((100, 3))
-    root[:, 2] = np.linspace(-3.0, 3.0, 100)  # walks 6 m towards the camera
-    keep, d = frame_window(root, cam, params, height_m=1.7)
-    dist = d - root[keep, 2]
-    assert dist.min() >= 2.0 - 1e-9 and dist.max() <= 4.0 + 1e-9
-    # a 2 m window (at most) of a 6 m walk sampled every 6/99 m
-    assert 30 <= keep.stop - keep.start <= 34
 
 
 def test_mocap_ring_sees_free_points_and_not_hidden_ones() -> None:
