@@ -5,7 +5,7 @@ BIN     := $(VENV)/bin
 DATA    ?= $(if $(POSETRACK_DATA),$(POSETRACK_DATA),../shared/datasets)
 OUT     ?= results/demo
 
-.PHONY: install test lint bench demo demo-quick baseline fetch-cmu clean
+.PHONY: install test lint bench bench-accuracy demo demo-quick baseline fetch-cmu clean
 
 $(BIN)/posetrack: pyproject.toml
 	$(PY) -m venv $(VENV) && $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev]' && touch $@
@@ -20,6 +20,9 @@ lint: install  ## ruff + mypy
 
 bench: install  ## benchmarks, figures in results/bench/*.json
 	$(BIN)/python benchmarks/run.py --out results/bench
+
+bench-accuracy: install  ## tracking accuracy, standard suite, seeds 0-2, three modes (results/bench/accuracy.json)
+	POSETRACK_DATA=$(DATA) $(BIN)/python benchmarks/accuracy.py --out results/bench
 
 demo: install  ## the main job end to end: database, standard suite, tracking (3 modes), report
 	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) bash scripts/demo.sh

@@ -103,12 +103,7 @@ class Config:
     def tracker_params(self) -> TrackerParams:
         """The tracker's parameters with every stage's."""
         return TrackerParams(
-            mode=self.tracker.mode,
-            resolution=self.tracker.resolution,
-            min_points=self.tracker.min_points,
-            auto_scale=self.tracker.auto_scale,
-            scale_frames=self.tracker.scale_frames,
-            db_extra_iterations=self.tracker.db_extra_iterations,
+            **self.tracker.as_kwargs(),
             prep=self.prep,
             viewdir=self.viewdir,
             extrema=self.extrema,

@@ -58,6 +58,7 @@ __all__ = [
     "LookupResult",
     "feet_lowest_permutations",
     "lookup",
+    "lookup_candidates",
     "neutral_pose",
     "pose_in_world",
     "tau_permutations",
@@ -302,9 +303,70 @@ def lookup(
     LookupResult or None
         None when there are fewer than five extrema.
     """
+    found = lookup_candidates(
+        index,
+        extrema_w,
+        centroid_w,
+        heading_rad,
+        params,
+        prev_theta_w=prev_theta_w,
+        prev_effectors_w=prev_effectors_w,
+        prev_extrema_w=prev_extrema_w,
+        model=model,
+        n_candidates=1,
+    )
+    return found[0] if found else None
+
+
+def lookup_candidates(
+    index: LookupIndex,
+    extrema_w: NDArray[np.floating],
+    centroid_w: NDArray[np.floating],
+    heading_rad: float,
+    params: LookupParams,
+    *,
+    prev_theta_w: NDArray[np.floating] | None,
+    prev_effectors_w: NDArray[np.floating] | None,
+    prev_extrema_w: NDArray[np.floating] | None,
+    model: Skeleton,
+    n_candidates: int = 1,
+) -> list[LookupResult]:
+    """The ``n_candidates`` best database poses for a frame, best first.
+
+    As :func:`lookup`, but keeps the best-scoring distinct database rows (each with the
+    permutation of its best score), so that a caller can refine several and let the
+    vote choose (first frame, re-initialisation).
+
+    Parameters
+    ----------
+    index : LookupIndex
+    extrema_w : (5, 3) float
+        The first five geodesic extrema of the frame, tracker frame W.
+    centroid_w : (3,) float
+        Centroid of the frame's point cloud, W.
+    heading_rad : float
+        Estimated viewing heading (0 = facing the camera).
+    params : LookupParams
+    prev_theta_w : (N_DOF,) float or None
+        The previous final pose; ``None`` in the first frame (eq. 2 alone then).
+    prev_effectors_w : (5, 3) float or None
+        Its end-effector vertices, W.
+    prev_extrema_w : (5, 3) float or None
+        The previous frame's five extrema (for the jump test).
+    model : Skeleton
+        The tracker's body model (for the pose distance of eq. 3).
+
+    n_candidates : int
+        How many distinct database rows to return (>= 1).
+
+    Returns
+    -------
+    list of LookupResult
+        Best first; empty when there are fewer than five extrema.
+    """
     e = np.asarray(extrema_w, dtype=np.float64)
     if e.shape != (5, 3) or not np.all(np.isfinite(e)):
-        return None
+        return []
     first = prev_theta_w is None or prev_effectors_w is None
     if first:
         perms = feet_lowest_permutations(e)
@@ -336,15 +398,28 @@ def lookup(
         prev_joints, _ = forward_kinematics(prev_norm, model)
         dp = pose_distance(index.db.joints_m[idx], prev_joints)
         score = params.lam * delta + (1.0 - params.lam) * dp
-    p_best, k_best = np.unravel_index(int(np.argmin(score)), score.shape)
-    row = int(idx[p_best, k_best])
-    theta = pose_in_world(index.db.theta[row], heading_rad, index.centroid_m[row], c)
-    return LookupResult(
-        theta_w=theta,
-        index=row,
-        permutation=perms[p_best].copy(),
-        score=float(score[p_best, k_best]),
-        delta_m=float(delta[p_best, k_best]),
-        n_permutations=int(perms.shape[0]),
-        augmented=augmented,
-    )
+    out: list[LookupResult] = []
+    seen: set[int] = set()
+    flat = score.ravel()
+    order = np.argsort(flat, kind="stable") if n_candidates > 1 else [int(np.argmin(flat))]
+    for f in order:
+        p_best, k_best = np.unravel_index(int(f), score.shape)
+        row = int(idx[p_best, k_best])
+        if row in seen:
+            continue
+        seen.add(row)
+        theta = pose_in_world(index.db.theta[row], heading_rad, index.centroid_m[row], c)
+        out.append(
+            LookupResult(
+                theta_w=theta,
+                index=row,
+                permutation=perms[p_best].copy(),
+                score=float(score[p_best, k_best]),
+                delta_m=float(delta[p_best, k_best]),
+                n_permutations=int(perms.shape[0]),
+                augmented=augmented,
+            )
+        )
+        if len(out) >= n_candidates:
+            break
+    return out

@@ -8,6 +8,14 @@ first frame, and the first frame after a frame without a usable person, start fr
 database alone.  A frame with no foreground, too few points or bad values never stops a
 run: the previous pose is kept and the frame is marked as not tracked.
 
+Beyond the paper (each one parameter away from the paper's step, measured on the
+standard suite; :class:`TrackerParams`): the viewing direction is continuous through a
+full turn, its sign resolved by the local hypothesis' yaw (so the local optimisation
+runs before the lookup); the first frame refines several database candidates and keeps
+the best by eq. 4 + eq. 5 (``restart_candidates``); a frame whose better hypothesis
+still explains the cloud badly is re-initialised from such candidates
+(``reinit_vote_m``); the vote can take a temporal term (``temporal_weight``, off).
+
 Modes (the paper's ablations, Fig. 5): ``hybrid`` as above; ``local``: local
 optimisation from the previous pose only (the database initialises the first frame);
 ``db``: the refined database pose only, no local hypothesis.
@@ -15,9 +23,10 @@ optimisation from the previous pose only (the database initialises the first fra
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Iterator
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -31,7 +40,7 @@ from posetrack.body.vertex_sets import correspondence_vertices, end_effector_ver
 from posetrack.camera import Camera, radial_to_z
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
-from posetrack.io.result import TrackResult
+from posetrack.io.result import STAGES, TrackResult
 from posetrack.io.sequence import SequenceReader
 from posetrack.progress import Progress, report
 from posetrack.synth.raster import rasterize, zbuffer_to_depth
@@ -39,10 +48,16 @@ from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.localopt import LocalOptParams, refine
-from posetrack.tracking.lookup import LookupIndex, LookupParams, lookup, neutral_pose
+from posetrack.tracking.lookup import (
+    LookupIndex,
+    LookupParams,
+    LookupResult,
+    lookup_candidates,
+    neutral_pose,
+)
 from posetrack.tracking.prepare import PrepParams, prepare
-from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams
-from posetrack.tracking.voting import vote
+from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
+from posetrack.tracking.voting import hypothesis_score
 
 FloatArray = NDArray[np.float64]
 Mode = Literal["hybrid", "local", "db"]
@@ -59,6 +74,7 @@ class TrackerLoopParams:
     Attributes
     ----------
     mode, resolution, min_points, auto_scale, scale_frames, db_extra_iterations
+    restart_candidates, restart_both_signs, reinit_vote_m, temporal_weight
         As in :class:`TrackerParams`.
     """
 
@@ -68,16 +84,17 @@ class TrackerLoopParams:
     auto_scale: bool = False
     scale_frames: int = 30
     db_extra_iterations: int = 8
+    restart_candidates: int = 8
+    restart_both_signs: bool = False
+    reinit_vote_m: float = 0.095
+    temporal_weight: float = 0.0
 
     def __post_init__(self) -> None:
-        TrackerParams(
-            mode=self.mode,
-            resolution=self.resolution,
-            min_points=self.min_points,
-            auto_scale=self.auto_scale,
-            scale_frames=self.scale_frames,
-            db_extra_iterations=self.db_extra_iterations,
-        )
+        TrackerParams(**self.as_kwargs())
+
+    def as_kwargs(self) -> dict[str, Any]:
+        """The fields as keyword arguments of :class:`TrackerParams`."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
 
 @dataclass(frozen=True)
@@ -105,6 +122,36 @@ class TrackerParams:
     db_extra_iterations : int
         **[choice]** Local-optimisation iterations added for the database hypothesis,
         which starts farther from the data than the previous pose does.
+    restart_candidates : int
+        **[choice]** In the first frame and after a lost track there is no previous pose
+        to judge a database pose by: the best ``restart_candidates`` distinct database
+        poses are each refined and the one with the best eq. 4 + eq. 5 score is kept
+        (1: the paper's single pose).  Also used by the re-initialisation.
+    restart_both_signs : bool
+        **[choice]** With no previous pose the viewing direction cannot tell a body seen
+        from the front from one seen from behind; by default the body is taken to face
+        the camera (the paper).  True looks the candidates up under the heading turned
+        by 180° as well and lets the score choose: measured worse, since a body turned
+        round and mirrored explains a depth image almost as well (one kick sequence
+        stayed flipped throughout).
+    reinit_vote_m : float
+        **[choice]** Re-initialise from the database when the better of the two
+        hypotheses still explains the cloud badly: eq. 4 + eq. 5 of the vote's winner
+        above this (metres) makes the tracker look up ``restart_candidates`` poses under
+        the current heading, refine them, and keep the best of all by the same score
+        (the candidates are scored with the neutral prior instead of the previous pose,
+        which is what went wrong).  0 turns it off (the paper).  Hybrid mode only.  The
+        default 0.095 m: on the standard suite the winner's sum has a median of 60–84 mm
+        in frames tracked within 50 mm, and 88 % of the frames above 95 mm are over
+        100 mm off.
+    temporal_weight : float
+        **[choice]** A temporal term in the vote (eq. 6): each hypothesis' sum gets
+        ``temporal_weight`` times the mean joint distance (metres) between it and the
+        pose predicted from the two previous final poses (constant joint velocity), so
+        that a jump must explain the cloud clearly better to win.  0: the paper's vote,
+        and the default: measured on the standard suite (seed 0) with re-initialisation
+        on, 0.3 made the hybrid 11 mm worse, since it also holds back the database
+        pose where it is a correct recovery.
     prep, viewdir, extrema, lookup, localopt : stage parameters
     """
 
@@ -114,6 +161,10 @@ class TrackerParams:
     auto_scale: bool = False
     scale_frames: int = 30
     db_extra_iterations: int = 8
+    restart_candidates: int = 8
+    restart_both_signs: bool = False
+    reinit_vote_m: float = 0.095
+    temporal_weight: float = 0.0
     prep: PrepParams = field(default_factory=PrepParams)
     viewdir: ViewDirParams = field(default_factory=ViewDirParams)
     extrema: ExtremaParams = field(default_factory=ExtremaParams)
@@ -131,6 +182,14 @@ class TrackerParams:
             raise ConfigError(f"tracker scale_frames must be >= 1, got {self.scale_frames}")
         if self.db_extra_iterations < 0:
             raise ConfigError("tracker db_extra_iterations must be >= 0")
+        if self.restart_candidates < 1:
+            raise ConfigError(
+                f"tracker restart_candidates must be >= 1, got {self.restart_candidates}"
+            )
+        if not (math.isfinite(self.reinit_vote_m) and self.reinit_vote_m >= 0.0):
+            raise ConfigError(f"tracker reinit_vote_m must be >= 0, got {self.reinit_vote_m}")
+        if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
+            raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
 
 
 @dataclass(frozen=True)
@@ -146,6 +205,36 @@ class FrameOutput:
     n_points: int
     heading_rad: float
     centroid_w: FloatArray  # (3,) the cloud's centroid (the centre of the cloud scaling)
+
+
+@dataclass(frozen=True, eq=False)
+class _Scene:
+    """What the hypotheses of one frame are judged against."""
+
+    extrema_w: FloatArray  # (k, 3), k <= 20
+    tree: cKDTree
+    cloud_w: FloatArray
+    centroid_w: FloatArray
+
+
+class _StageClock:
+    """Milliseconds per stage (the result's timing columns), lap by lap."""
+
+    def __init__(self) -> None:
+        self.ms = dict.fromkeys(STAGES, 0.0)
+        self._t = time.perf_counter()
+
+    def lap(self, stage: str) -> float:
+        """Charge the time since the last lap to ``stage``; its total so far, ms."""
+        now = time.perf_counter()
+        self.ms[stage] += (now - self._t) * 1e3
+        self._t = now
+        return self.ms[stage]
+
+    def table(self) -> tuple[float, float, float, float, float]:
+        """The five stages in the result's column order."""
+        a, b, c, d, e = (self.ms[k] for k in STAGES)
+        return (a, b, c, d, e)
 
 
 class Tracker:
@@ -178,6 +267,8 @@ class Tracker:
         self.model_height_m = float(rest[:, 1].max() - rest[:, 1].min())
         self.prev_theta: FloatArray | None = None
         self.prev_extrema: FloatArray | None = None
+        self.prev_joints: FloatArray | None = None
+        self.prev2_joints: FloatArray | None = None
         self.prev_tracked = False
 
     def reset(self) -> None:
@@ -185,6 +276,8 @@ class Tracker:
         self.view.reset()
         self.prev_theta = None
         self.prev_extrema = None
+        self.prev_joints = None
+        self.prev2_joints = None
         self.prev_tracked = False
 
     def _untracked(self, t_prep: float, n: int) -> FrameOutput:
@@ -216,89 +309,207 @@ class Tracker:
         camera : Camera
         """
         prm = self.params
-        t0 = time.perf_counter()
+        clock = _StageClock()
         frame = prepare(depth_m, background_m, camera, self.prep)
         n = int(frame.cloud_w.shape[0])
         if n < prm.min_points:
-            return self._untracked((time.perf_counter() - t0) * 1e3, n)
+            return self._untracked(clock.lap("prep"), n)
         cloud = frame.cloud_w
         tree = cKDTree(cloud)
-        heading = self.view.update(cloud).heading_rad
-        t1 = time.perf_counter()
+        clock.lap("prep")
         ext = geodesic_extrema(cloud, frame.pixel_index, frame.mask.shape, prm.extrema)
         ext_w = np.full((N_EXTREMA, 3), np.nan)
         k = min(N_EXTREMA, ext.points_w.shape[0])
         ext_w[:k] = ext.points_w[:k]
-        t2 = time.perf_counter()
+        clock.lap("extrema")
         if k < 5:
-            return self._untracked((t1 - t0) * 1e3, n)
+            return self._untracked(clock.ms["prep"], n)
         restart = self.prev_theta is None or not self.prev_tracked
-        use_db = prm.mode != "local" or restart
-        theta_db_raw = None
-        if use_db:
-            prev = None if restart else self.prev_theta
-            prev_ee = None if prev is None else self.ee_model.skin(prev)
-            found = lookup(
-                self.index,
-                ext_w[:5],
-                frame.centroid_w,
-                heading,
-                prm.lookup,
-                prev_theta_w=prev,
-                prev_effectors_w=prev_ee,
-                prev_extrema_w=None if restart else self.prev_extrema,
-                model=self.skeleton,
-            )
-            theta_db_raw = None if found is None else found.theta_w
-        t3 = time.perf_counter()
         theta_loc = None
         if not restart and prm.mode != "db":
             assert self.prev_theta is not None
             theta_loc = refine(self.prev_theta, tree, cloud, self.corr_model, prm.localopt).theta
-        theta_db = None
-        if theta_db_raw is not None:
-            theta_db = refine(theta_db_raw, tree, cloud, self.corr_model, self.db_localopt).theta
-        t4 = time.perf_counter()
-        vote_m = (float("nan"), float("nan"))
-        if theta_loc is not None and theta_db is not None:
-            v = vote(
-                local_corr_w=self.corr_model.skin(theta_loc),
-                local_vertices_w=self.all_model.skin(theta_loc),
-                db_corr_w=self.corr_model.skin(theta_db),
-                db_vertices_w=self.all_model.skin(theta_db),
-                extrema_w=ext_w[:k],
-                cloud_tree=tree,
+        clock.lap("local_opt")
+        # the heading after the local hypothesis, whose yaw resolves the sign of the
+        # torso plane's axis (viewdir, "Heading through a full turn")
+        ref = theta_loc if theta_loc is not None else (None if restart else self.prev_theta)
+        heading = self.view.update(cloud, None if ref is None else float(ref[3])).heading_rad
+        clock.lap("prep")
+        scene = _Scene(ext_w[:k], tree, cloud, frame.centroid_w)
+        if restart:
+            best = self._best_candidate(
+                scene, heading, clock, both_signs=self.params.restart_both_signs
             )
-            vote_m = (v.local_m, v.db_m)
-            winner = v.winner
-            final = theta_db if winner == 1 else theta_loc
-        elif theta_db is not None:
-            winner, final = 1, theta_db
-        elif theta_loc is not None:
-            winner, final = 0, theta_loc
+            if best is None:
+                return self._untracked(clock.ms["prep"], n)
+            winner, final, vote_m = 1, best[1], (float("nan"), best[0])
+            if self.params.viewdir.heading_sign == "continuous":
+                self.view.set_heading(float(final[3]))
         else:
-            return self._untracked((t1 - t0) * 1e3, n)
-        t5 = time.perf_counter()
-        self.prev_theta = final
-        self.prev_extrema = ext_w[:5].copy()
-        self.prev_tracked = True
+            winner, final, vote_m = self._vote_frame(scene, heading, theta_loc, clock)
+        clock.lap("voting")
+        self._remember(final, ext_w[:5])
         return FrameOutput(
             theta=final.copy(),
             tracked=True,
             winner=winner,
             vote_m=vote_m,
             extrema_w=ext_w,
-            timing_ms=(
-                (t1 - t0) * 1e3,
-                (t4 - t3) * 1e3,
-                (t2 - t1) * 1e3,
-                (t3 - t2) * 1e3,
-                (t5 - t4) * 1e3,
-            ),
+            timing_ms=clock.table(),
             n_points=n,
             heading_rad=float(heading),
             centroid_w=np.asarray(frame.centroid_w, dtype=np.float64).copy(),
         )
+
+    # --- the parts of a frame ---------------------------------------------------------
+
+    def _remember(self, final: FloatArray, extrema5_w: FloatArray) -> None:
+        joints, _ = self.corr_model.kinematics(final)
+        self.prev2_joints = self.prev_joints if self.prev_tracked else None
+        self.prev_joints = joints
+        self.prev_theta = final
+        self.prev_extrema = extrema5_w.copy()
+        self.prev_tracked = True
+
+    def _score(self, theta: FloatArray, scene: _Scene, temporal: bool) -> float:
+        """Eq. 4 + eq. 5 of a pose, plus the temporal term when asked."""
+        sc = hypothesis_score(
+            self.corr_model.skin(theta), self.all_model.skin(theta), scene.extrema_w, scene.tree
+        )
+        w = self.params.temporal_weight
+        if temporal and w > 0.0 and self.prev_joints is not None:
+            pred = self.prev_joints
+            if self.prev2_joints is not None:
+                pred = 2.0 * self.prev_joints - self.prev2_joints
+            joints, _ = self.corr_model.kinematics(theta)
+            sc += w * float(np.linalg.norm(joints - pred, axis=1).mean())
+        return sc
+
+    def _db_hypothesis(
+        self, scene: _Scene, heading: float, clock: _StageClock
+    ) -> FloatArray | None:
+        """θ^DB_t: one lookup under eq. 1's permutations, refined (§3.3)."""
+        assert self.prev_theta is not None
+        found = lookup_candidates(
+            self.index,
+            scene.extrema_w[:5],
+            scene.centroid_w,
+            heading,
+            self.params.lookup,
+            prev_theta_w=self.prev_theta,
+            prev_effectors_w=self.ee_model.skin(self.prev_theta),
+            prev_extrema_w=self.prev_extrema,
+            model=self.skeleton,
+        )
+        clock.lap("lookup")
+        if not found:
+            return None
+        theta = refine(
+            found[0].theta_w, scene.tree, scene.cloud_w, self.corr_model, self.db_localopt
+        )
+        clock.lap("local_opt")
+        return theta.theta
+
+    def _candidates(
+        self, scene: _Scene, heading: float, *, both_signs: bool, with_previous: bool
+    ) -> list[LookupResult]:
+        """Database poses to refine when the tracker (re-)initialises.
+
+        The best ``restart_candidates`` poses by eq. 2 with the neutral prior (the
+        first-frame lookup), under one or both heading signs; with ``with_previous``
+        also the best ``restart_candidates`` of the ordinary lookup (eq. 3 with the
+        previous pose), which can still hold the right pose when the track is off.
+        """
+        prm = self.params
+        headings = [heading]
+        if both_signs:
+            headings.append(wrap_angle(heading + math.pi))
+        out: list[LookupResult] = []
+        for h in headings:
+            out.extend(
+                lookup_candidates(
+                    self.index,
+                    scene.extrema_w[:5],
+                    scene.centroid_w,
+                    h,
+                    prm.lookup,
+                    prev_theta_w=None,
+                    prev_effectors_w=None,
+                    prev_extrema_w=None,
+                    model=self.skeleton,
+                    n_candidates=prm.restart_candidates,
+                )
+            )
+        if with_previous and self.prev_theta is not None:
+            seen = {c.index for c in out}
+            prev = lookup_candidates(
+                self.index,
+                scene.extrema_w[:5],
+                scene.centroid_w,
+                heading,
+                prm.lookup,
+                prev_theta_w=self.prev_theta,
+                prev_effectors_w=self.ee_model.skin(self.prev_theta),
+                prev_extrema_w=self.prev_extrema,
+                model=self.skeleton,
+                n_candidates=prm.restart_candidates,
+            )
+            out.extend(c for c in prev if c.index not in seen)
+        return out
+
+    def _best_candidate(
+        self,
+        scene: _Scene,
+        heading: float,
+        clock: _StageClock,
+        *,
+        both_signs: bool,
+        with_previous: bool = False,
+    ) -> tuple[float, FloatArray] | None:
+        """The best refined (re-)initialisation candidate by eq. 4 + eq. 5: (score, θ)."""
+        cands = self._candidates(scene, heading, both_signs=both_signs, with_previous=with_previous)
+        clock.lap("lookup")
+        refined = [
+            refine(c.theta_w, scene.tree, scene.cloud_w, self.corr_model, self.db_localopt).theta
+            for c in cands
+        ]
+        clock.lap("local_opt")
+        if not refined:
+            return None
+        scores = [self._score(t, scene, temporal=False) for t in refined]
+        b = int(np.argmin(scores))
+        return scores[b], refined[b]
+
+    def _vote_frame(
+        self, scene: _Scene, heading: float, theta_loc: FloatArray | None, clock: _StageClock
+    ) -> tuple[int, FloatArray, tuple[float, float]]:
+        """The two hypotheses of a tracked frame and the vote (eq. 6): winner, θ*, sums."""
+        prm = self.params
+        theta_db = None if prm.mode == "local" else self._db_hypothesis(scene, heading, clock)
+        if theta_loc is None and theta_db is None:
+            assert self.prev_theta is not None
+            theta_loc = self.prev_theta
+        if theta_loc is None or theta_db is None:
+            only = theta_db if theta_db is not None else theta_loc
+            assert only is not None
+            return (1 if theta_db is not None else 0), only, (float("nan"), float("nan"))
+        s_loc = self._score(theta_loc, scene, temporal=True)
+        s_db = self._score(theta_db, scene, temporal=True)
+        winner, final = (1, theta_db) if s_db < s_loc else (0, theta_loc)
+        if prm.mode == "hybrid" and prm.reinit_vote_m > 0.0:
+            raw_best = min(
+                self._score(theta_loc, scene, temporal=False),
+                self._score(theta_db, scene, temporal=False),
+            )
+            if raw_best > prm.reinit_vote_m:
+                clock.lap("voting")
+                # the heading is known here (continuous through the turn): one sign
+                found = self._best_candidate(
+                    scene, heading, clock, both_signs=False, with_previous=True
+                )
+                if found is not None and found[0] < raw_best:
+                    winner, final = 1, found[1]
+        return winner, final, (s_loc, s_db)
 
 
 def _frames(reader: SequenceReader, chunk: int) -> Iterator[NDArray[np.float32]]:

@@ -72,6 +72,31 @@ body turned side-on or away) had median errors of 11–50°.  A hemisphere (a ba
 one side) gives ``r_p = 0.25``, a filled ball about 1: no trust.  Sensor noise adds its
 variance to ``λ₀``, so a much noisier sensor may need a larger ``p_zero``.
 
+Heading through a full turn (``heading_sign = "continuous"``; beyond the paper)
+-----------------------------------------------------------------------------
+A plane fit gives an *axis*: the normal of a torso seen from behind points at the camera
+just as that of a torso seen from the front does, so step 3's "towards the camera" rule
+(``heading_sign = "camera"``, the paper's) can only give headings within ±90° of the
+camera direction, and a body turned past that is normalised the wrong way round.  In
+``"continuous"`` mode the sign is resolved from a **reference heading**, the heading of
+a pose that is already known to follow the body: the tracker passes the yaw of this
+frame's local-optimisation hypothesis (refined from the previous final pose), or of the
+previous final pose.  Per frame:
+
+1. the prior is the previous smoothed heading, pulled towards the reference by the
+   fraction ``follow_pose``: ``h' = wrap(h_{t−1} + β · wrap(ref − h_{t−1}))``; between
+   trusted plane fits (a body seen side-on gives weight 0) the estimate so follows the
+   tracked body round the turn instead of freezing;
+2. of the two headings the axis allows, ``raw`` and ``wrap(raw + π)``, the one nearer
+   to the reference is taken (nearer to the prior when there is no reference);
+3. the smoothing step below then runs from ``h'`` on that heading.
+
+The result is an angle in (−π, π] that moves continuously through a full turn (it is
+kept wrapped, and every step is a circular difference, so there is no jump at ±π).
+Without any reference (the first frame, or after the track was lost) the camera rule
+holds; the tracker then tries both signs and lets the vote choose
+(:class:`posetrack.tracking.tracker.Tracker`).
+
 State
 -----
 The filter holds the one piece of state of the tracker, the smoothed heading.  The first
@@ -95,8 +120,16 @@ from posetrack.errors import ConfigError
 
 FloatArray = NDArray[np.float64]
 Centre = Literal["median", "centroid"]
+HeadingSign = Literal["camera", "continuous"]
 
-__all__ = ["Centre", "ViewDirParams", "ViewDirectionFilter", "ViewEstimate", "wrap_angle"]
+__all__ = [
+    "Centre",
+    "HeadingSign",
+    "ViewDirParams",
+    "ViewDirectionFilter",
+    "ViewEstimate",
+    "wrap_angle",
+]
 
 _MIN_HORIZONTAL = 1e-6
 
@@ -135,6 +168,14 @@ class ViewDirParams:
         Depth-to-width ratio ``ρ`` of the torso's cross section for the shape correction
         (step 5), in (0, 1]; 1 turns the correction off (the paper's plane normal), 0.67
         by default.
+    heading_sign : {"continuous", "camera"}
+        How the sign of the plane's axis is chosen (module docstring, "Heading through
+        a full turn"): from a reference heading, so that a body turned past 90° keeps
+        its heading (default), or always towards the camera (the paper).
+    follow_pose : float
+        ``β`` in [0, 1]: the fraction by which each frame's prior moves towards the
+        reference heading before the plane fit is applied (0.3); only with
+        ``heading_sign = "continuous"`` and a reference.
     """
 
     torso_radius_m: float = 0.15
@@ -147,6 +188,8 @@ class ViewDirParams:
     c_full: float = 0.7
     min_init_weight: float = 0.05
     torso_depth_ratio: float = 0.67
+    heading_sign: HeadingSign = "continuous"
+    follow_pose: float = 0.3
 
     def __post_init__(self) -> None:
         for name in (
@@ -158,6 +201,7 @@ class ViewDirParams:
             "c_full",
             "min_init_weight",
             "torso_depth_ratio",
+            "follow_pose",
         ):
             value = getattr(self, name)
             if (
@@ -192,6 +236,12 @@ class ViewDirParams:
             raise ConfigError(
                 f"viewdir.torso_depth_ratio must be in (0, 1], got {self.torso_depth_ratio}"
             )
+        if self.heading_sign not in ("camera", "continuous"):
+            raise ConfigError(
+                f"viewdir.heading_sign must be 'camera' or 'continuous', got {self.heading_sign!r}"
+            )
+        if not 0.0 <= self.follow_pose <= 1.0:
+            raise ConfigError(f"viewdir.follow_pose must be in [0, 1], got {self.follow_pose}")
         if not 0.0 <= self.min_init_weight <= self.alpha_max:
             raise ConfigError(
                 f"viewdir.min_init_weight must be in [0, alpha_max], got {self.min_init_weight}"
@@ -281,6 +331,12 @@ class ViewDirectionFilter:
         """The current smoothed heading, radians, or None before the first estimate."""
         return self._heading
 
+    def set_heading(self, heading_rad: float) -> None:
+        """Replace the estimate (the tracker's choice after a restart), radians."""
+        if not math.isfinite(heading_rad):
+            raise ValueError(f"heading must be finite, got {heading_rad}")
+        self._heading = wrap_angle(heading_rad)
+
     def smooth(self, raw_heading_rad: float, weight: float) -> float | None:
         """The smoothing step alone (module docstring, "Adaptive smoothing").
 
@@ -336,7 +392,9 @@ class ViewDirectionFilter:
         phi = wrap_angle(psi - gamma)
         return wrap_angle(gamma + math.atan2(math.sin(phi), rho * rho * math.cos(phi)))
 
-    def update(self, cloud_w: NDArray[np.floating]) -> ViewEstimate:
+    def update(
+        self, cloud_w: NDArray[np.floating], reference_heading_rad: float | None = None
+    ) -> ViewEstimate:
         """Fit the torso plane of one frame's cloud and update the smoothed heading.
 
         Parameters
@@ -345,6 +403,10 @@ class ViewDirectionFilter:
             The frame's foreground points, metres, tracker world frame ``W``
             (:attr:`posetrack.tracking.prepare.PreparedFrame.cloud_w`).  Rows with a
             non-finite coordinate are ignored.
+        reference_heading_rad : float, optional
+            The heading of a pose that follows the body (radians, body-model
+            convention), which resolves the sign of the plane's axis and pulls the
+            estimate along (``heading_sign = "continuous"``; ignored otherwise).
 
         Returns
         -------
@@ -354,6 +416,13 @@ class ViewDirectionFilter:
         pts = np.asarray(cloud_w, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3:
             raise ValueError(f"cloud_w must have shape (N, 3), got {pts.shape}")
+        ref = reference_heading_rad
+        if prm.heading_sign != "continuous" or ref is None or not math.isfinite(ref):
+            ref = None
+        if ref is not None and self._heading is not None:
+            self._heading = wrap_angle(
+                self._heading + prm.follow_pose * wrap_angle(ref - self._heading)
+            )
         if not np.isfinite(pts).all():
             pts = pts[np.isfinite(pts).all(axis=1)]
         if pts.shape[0] < prm.min_torso_points:
@@ -378,6 +447,10 @@ class ViewDirectionFilter:
         if horizontal < _MIN_HORIZONTAL or l2 <= 0.0:
             return self._keep(n, evals)
         raw = self._heading_from_normal(normal, mean)
+        if prm.heading_sign == "continuous":
+            target = ref if ref is not None else self._heading
+            if target is not None and abs(wrap_angle(raw - target)) > 0.5 * math.pi:
+                raw = wrap_angle(raw + math.pi)
         r_p = l0 / l1 if l1 > 0.0 else 1.0
         r_c = l1 / l2
         planarity = _ramp(r_p, prm.p_zero, prm.p_full)

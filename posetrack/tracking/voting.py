@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["VoteResult", "cloud_to_mesh", "mesh_to_cloud", "vote"]
+__all__ = ["VoteResult", "cloud_to_mesh", "hypothesis_score", "mesh_to_cloud", "vote"]
 
 
 def mesh_to_cloud(corr_vertices_w: NDArray[np.floating], cloud_tree: cKDTree) -> float:
@@ -36,6 +36,28 @@ def cloud_to_mesh(extrema_w: NDArray[np.floating], vertices_w: NDArray[np.floati
     # (n, V) distances; n <= 50 and V ~ 1200, so brute force is cheapest
     d2 = np.sum(e * e, axis=1)[:, None] - 2.0 * e @ v.T + np.sum(v * v, axis=1)[None, :]
     return float(np.mean(np.sqrt(np.maximum(d2.min(axis=1), 0.0))))
+
+
+def hypothesis_score(
+    corr_w: NDArray[np.floating],
+    vertices_w: NDArray[np.floating],
+    extrema_w: NDArray[np.floating],
+    cloud_tree: cKDTree,
+) -> float:
+    """Eq. 4 + eq. 5 of one posed model, metres (smaller explains the cloud better).
+
+    Parameters
+    ----------
+    corr_w : (n, 3) float
+        The posed C_χ vertices, frame W.
+    vertices_w : (V, 3) float
+        All posed mesh vertices, frame W.
+    extrema_w : (k, 3) float
+        The frame's geodesic extrema (up to 20), frame W.
+    cloud_tree : cKDTree
+        kd-tree over the frame's cloud.
+    """
+    return mesh_to_cloud(corr_w, cloud_tree) + cloud_to_mesh(extrema_w, vertices_w)
 
 
 @dataclass(frozen=True)
@@ -67,6 +89,6 @@ def vote(
     cloud_tree: cKDTree,
 ) -> VoteResult:
     """Eq. 6: the hypothesis with the smaller sum of eqs. 4 and 5 (ties: local)."""
-    s_loc = mesh_to_cloud(local_corr_w, cloud_tree) + cloud_to_mesh(extrema_w, local_vertices_w)
-    s_db = mesh_to_cloud(db_corr_w, cloud_tree) + cloud_to_mesh(extrema_w, db_vertices_w)
+    s_loc = hypothesis_score(local_corr_w, local_vertices_w, extrema_w, cloud_tree)
+    s_db = hypothesis_score(db_corr_w, db_vertices_w, extrema_w, cloud_tree)
     return VoteResult(local_m=s_loc, db_m=s_db, winner=int(s_db < s_loc))

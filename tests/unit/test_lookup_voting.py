@@ -16,7 +16,7 @@ from posetrack.tracking.lookup import (
     pose_in_world,
     tau_permutations,
 )
-from posetrack.tracking.voting import cloud_to_mesh, mesh_to_cloud, vote
+from posetrack.tracking.voting import cloud_to_mesh, hypothesis_score, mesh_to_cloud, vote
 
 # five extrema: two low (feet), three high; order is scrambled on purpose
 EXTREMA = np.array(
@@ -102,3 +102,6 @@ def test_voting_hand_computed() -> None:
         extrema_w=cloud, cloud_tree=tree,
     )  # fmt: skip
     assert v.winner == 0  # a tie keeps the local hypothesis
+    # eq. 4 + eq. 5 of one posed model: 0.2 + 0.25
+    corr = np.array([[0.1, 0.0, 0.0], [1.0, 0.3, 0.0]])
+    assert hypothesis_score(corr, verts, cloud, tree) == pytest.approx(0.45)

@@ -309,3 +309,74 @@ def test_rendered_wave_heading(heading_deg: float, resolution: Resolution) -> No
         err.append(abs(_deg(wrap_angle(est.heading_rad - math.radians(heading_deg)))))
     assert np.mean(np.array(err) < 10.0) >= 0.9
     assert np.median(err) < 7.0
+
+
+# --- heading through a full turn (heading_sign = "continuous") ---------------------------
+
+
+def _turn(params: ViewDirParams, lag_deg: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """A torso turning on the spot through 360° in 5° steps: (true, estimated) degrees.
+
+    The reference is the true heading lagging by ``lag_deg`` (a tracked pose that
+    follows the body a little late), or no reference at all.
+    """
+    true = np.arange(0.0, 365.0, 5.0)
+    f = ViewDirectionFilter(params)
+    est = []
+    for h in true:
+        ref = None if lag_deg is None else math.radians(h - lag_deg)
+        est.append(_deg(f.update(_elliptic_torso(float(h)), ref).heading_rad))
+    return true, np.array(est)
+
+
+def _err_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.abs(np.degrees(np.angle(np.exp(1j * np.radians(a - b)))))
+
+
+def test_continuous_heading_follows_a_full_turn() -> None:
+    true, est = _turn(ViewDirParams(), lag_deg=10.0)
+    err = _err_deg(est, true)
+    # never flipped, at any of the 73 frames (the lag is the smoothing's, at 150°/s)
+    assert err.max() < 30.0
+    assert np.median(err) < 12.0
+    # the estimate goes once round the circle: its unwrapped steps add up to 360°
+    steps = np.degrees(np.angle(np.exp(1j * np.radians(np.diff(est)))))
+    assert steps.sum() == pytest.approx(360.0, abs=15.0)
+
+
+def test_camera_rule_flips_a_body_seen_from_behind() -> None:
+    """The paper's sign rule: every frame with the back to the camera is off by ~180°."""
+    true, est = _turn(ViewDirParams(heading_sign="camera"), lag_deg=10.0)
+    err = _err_deg(est, true)
+    back = (true > 120.0) & (true < 240.0)
+    assert err[back].min() > 120.0
+    assert err[(true < 45.0) | (true > 330.0)].max() < 25.0
+
+
+def test_reference_picks_the_sign_of_the_axis() -> None:
+    cloud = _disc(170.0)  # a disc has no front or back: the axis alone is measured
+    cam = ViewDirectionFilter(ViewDirParams(torso_depth_ratio=1.0, heading_sign="camera"))
+    assert _deg(cam.update(cloud, math.radians(160.0)).raw_heading_rad) == pytest.approx(
+        -10.0, abs=0.5
+    )
+    cont = ViewDirectionFilter(ViewDirParams(torso_depth_ratio=1.0))
+    assert _deg(cont.update(cloud, math.radians(160.0)).raw_heading_rad) == pytest.approx(
+        170.0, abs=0.5
+    )
+    other = ViewDirectionFilter(ViewDirParams(torso_depth_ratio=1.0))
+    assert _deg(other.update(cloud, math.radians(-20.0)).raw_heading_rad) == pytest.approx(
+        -10.0, abs=0.5
+    )
+
+
+def test_follow_pose_pulls_the_estimate_without_a_plane_fit() -> None:
+    f = ViewDirectionFilter(ViewDirParams(follow_pose=0.5))
+    f.set_heading(0.0)
+    est = f.update(_ball(), math.radians(40.0))  # no trusted fit: only the pull moves it
+    assert est.weight < 1e-3
+    assert _deg(est.heading_rad) == pytest.approx(20.0, abs=0.1)
+    still = ViewDirectionFilter(ViewDirParams(follow_pose=0.5, heading_sign="camera"))
+    still.set_heading(0.0)
+    assert _deg(still.update(_ball(), math.radians(40.0)).heading_rad) == pytest.approx(
+        0.0, abs=0.1
+    )

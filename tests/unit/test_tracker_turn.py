@@ -1,0 +1,161 @@
+"""The tracker through a full turn on the spot: the heading must not flip (issue 8.1)."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from posetrack.body.ik import measure_skeleton
+from posetrack.body.skeleton import default_skeleton, forward_kinematics
+from posetrack.camera import camera_profile
+from posetrack.config import Config
+from posetrack.database.build import build_database
+from posetrack.database.store import PoseDatabase
+from posetrack.errors import ConfigError
+from posetrack.io.sequence import Sequence, write_sequence
+from posetrack.mocap.motion import Motion, SourceMotion
+from posetrack.mocap.procedural import ProceduralParams, procedural_motion, write_procedural_set
+from posetrack.synth.scene import SceneParams
+from posetrack.synth.sensor import SensorParams
+from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking.lookup import (
+    LookupIndex,
+    LookupParams,
+    LookupResult,
+    lookup,
+    lookup_candidates,
+)
+from posetrack.tracking.tracker import TrackerLoopParams, TrackerParams, track_sequence
+from posetrack.tracking.viewdir import ViewDirParams
+
+FPS = 30.0
+SECONDS = 6.0
+
+
+@pytest.fixture(scope="module")
+def turn_setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Path, Sequence]:
+    folder = tmp_path_factory.mktemp("turn")
+    write_procedural_set(folder, ProceduralParams(seconds=6.0))
+    cfg = dataclasses.replace(
+        Config(), database=dataclasses.replace(Config().database, threshold_m=0.02)
+    )
+    db, _ = build_database([folder], cfg)
+    # walking on the spot while turning once round at 60°/s, then 2 s more facing the
+    # camera again (so that the motion's mean heading, which the placement turns towards
+    # the camera, is the heading it starts with)
+    prm = ProceduralParams(seconds=SECONDS + 2.0, fps=FPS)
+    theta = procedural_motion("turn", prm)
+    t = np.arange(theta.shape[0]) / FPS
+    theta[:, 3] = 2.0 * np.pi * np.minimum(t / SECONDS, 1.0)
+    skel = default_skeleton()
+    joints, _ = forward_kinematics(theta, skel)
+    src = SourceMotion(
+        path=Path("procedural:fullturn"),
+        skeleton_path=None,
+        flavour="procedural",
+        joints_m=joints,
+        rest_joints_m=skel.rest_joints(),
+        frame_numbers=np.arange(1, theta.shape[0] + 1, dtype=np.int64),
+        fps=FPS,
+    )
+    motion = Motion(src, measure_skeleton(joints), theta, np.zeros(theta.shape[0]))
+    seq = synthesize(
+        motion,
+        camera_profile("sr4000"),
+        SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0),
+        SensorParams().clean(),
+        SceneParams(),
+        name="fullturn",
+    )
+    path = folder / "fullturn.h5"
+    write_sequence(seq, path)
+    return db, path, seq
+
+
+def _flipped_share(theta_est: np.ndarray, theta_gt: np.ndarray) -> float:
+    d = np.angle(np.exp(1j * (theta_est[:, 3] - theta_gt[:, 3])))
+    return float(np.mean(np.abs(d) > np.pi / 2))
+
+
+def test_the_heading_follows_a_full_turn(turn_setup: tuple[PoseDatabase, Path, Sequence]) -> None:
+    db, path, seq = turn_setup
+    assert seq.theta is not None
+    gt_turn = np.unwrap(seq.theta[:, 3])
+    assert gt_turn[-1] - gt_turn[0] > np.deg2rad(340.0)  # the rendered body does turn once
+    paper = TrackerParams(
+        restart_candidates=1,
+        restart_both_signs=False,
+        viewdir=ViewDirParams(heading_sign="camera"),
+    )
+    res_paper = track_sequence(path, db, paper)
+    res = track_sequence(path, db, TrackerParams())
+    flipped_paper = _flipped_share(res_paper.theta, seq.theta)
+    flipped = _flipped_share(res.theta, seq.theta)
+    # measured: the camera rule is off by more than 90° in about a third of the frames
+    assert flipped_paper > 0.2
+    assert flipped < 0.05
+    # the tracked heading goes once round too
+    est_turn = np.unwrap(res.theta[:, 3])
+    assert est_turn[-1] - est_turn[0] == pytest.approx(gt_turn[-1] - gt_turn[0], abs=0.6)
+
+
+def test_lookup_candidates_are_distinct_and_best_first(
+    turn_setup: tuple[PoseDatabase, Path, Sequence],
+) -> None:
+    from posetrack.body.mesh import build_mesh
+
+    db, _, _ = turn_setup
+    index = LookupIndex.build(db, build_mesh(db.skeleton))
+    rng = np.random.default_rng(4)
+    row = int(rng.integers(db.size))
+    # the database pose's own features, placed 3 m in front of the camera, a little noisy
+    centroid = np.array([0.2, 0.0, -3.0])
+    ext = index.features_rel_m[row].reshape(5, 3) + centroid
+    ext = ext[[4, 2, 0, 3, 1]] + 0.005 * rng.standard_normal((5, 3))
+    prm = LookupParams(k_nearest=8)
+
+    def cands(e: np.ndarray, n: int) -> list[LookupResult]:
+        return lookup_candidates(
+            index, e, centroid, 0.0, prm, prev_theta_w=None, prev_effectors_w=None,
+            prev_extrema_w=None, model=db.skeleton, n_candidates=n,
+        )  # fmt: skip
+
+    many = cands(ext, 6)
+    one = lookup(
+        index, ext, centroid, 0.0, prm, prev_theta_w=None, prev_effectors_w=None,
+        prev_extrema_w=None, model=db.skeleton,
+    )  # fmt: skip
+    assert one is not None and len(many) == 6
+    assert many[0].index == one.index and many[0].score == one.score
+    assert len({c.index for c in many}) == 6
+    assert all(a.score <= b.score for a, b in itertools.pairwise(many))
+    assert cands(ext[:4], 3) == []
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"restart_candidates": 0}, {"reinit_vote_m": -0.01}, {"temporal_weight": float("nan")}],
+)
+def test_new_tracker_params_validate(kwargs: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError):
+        TrackerParams(**kwargs)
+    with pytest.raises(ConfigError):
+        TrackerLoopParams(**kwargs)
+
+
+def test_tracker_table_of_a_config_reaches_the_tracker(tmp_path: Path) -> None:
+    from posetrack.config import load_config
+
+    p = tmp_path / "c.toml"
+    p.write_text(
+        "[tracker]\nrestart_candidates = 2\nreinit_vote_m = 0.05\n[viewdir]\n"
+        'heading_sign = "camera"\n'
+    )
+    prm = load_config(p).tracker_params
+    assert prm.restart_candidates == 2 and prm.reinit_vote_m == 0.05
+    assert prm.viewdir.heading_sign == "camera"
