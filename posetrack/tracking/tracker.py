@@ -65,6 +65,8 @@ Mode = Literal["hybrid", "local", "db"]
 __all__ = ["FrameOutput", "Tracker", "TrackerLoopParams", "TrackerParams", "track_sequence"]
 
 N_EXTREMA = 20
+_SAME_HEADING = math.radians(5.0)  # re-initialisation: headings closer than this are one
+_LEVEL_RATE = 0.1  # smoothing rate of the running score level (``reinit_margin_m``)
 
 
 @dataclass(frozen=True)
@@ -74,7 +76,7 @@ class TrackerLoopParams:
     Attributes
     ----------
     mode, resolution, min_points, auto_scale, scale_frames, db_extra_iterations
-    restart_candidates, restart_both_signs, reinit_vote_m, temporal_weight
+    restart_candidates, restart_both_signs, reinit_vote_m, reinit_margin_m, temporal_weight
         As in :class:`TrackerParams`.
     """
 
@@ -87,6 +89,7 @@ class TrackerLoopParams:
     restart_candidates: int = 8
     restart_both_signs: bool = False
     reinit_vote_m: float = 0.095
+    reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
 
     def __post_init__(self) -> None:
@@ -144,6 +147,12 @@ class TrackerParams:
         default 0.095 m: on the standard suite the winner's sum has a median of 60–84 mm
         in frames tracked within 50 mm, and 88 % of the frames above 95 mm are over
         100 mm off.
+    reinit_margin_m : float
+        **[choice]** Re-initialise as well when the better hypothesis scores more than
+        this (metres) above the sequence's running level of the final pose's score (an
+        exponential average, rate 0.1): the level depends on the sensor's noise, so a
+        clean sequence whose right pose scores 60 mm is re-initialised at 80 mm although
+        that is below ``reinit_vote_m``.  0 turns this test off.
     temporal_weight : float
         **[choice]** A temporal term in the vote (eq. 6): each hypothesis' sum gets
         ``temporal_weight`` times the mean joint distance (metres) between it and the
@@ -164,6 +173,7 @@ class TrackerParams:
     restart_candidates: int = 8
     restart_both_signs: bool = False
     reinit_vote_m: float = 0.095
+    reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
     prep: PrepParams = field(default_factory=PrepParams)
     viewdir: ViewDirParams = field(default_factory=ViewDirParams)
@@ -188,6 +198,8 @@ class TrackerParams:
             )
         if not (math.isfinite(self.reinit_vote_m) and self.reinit_vote_m >= 0.0):
             raise ConfigError(f"tracker reinit_vote_m must be >= 0, got {self.reinit_vote_m}")
+        if not (math.isfinite(self.reinit_margin_m) and self.reinit_margin_m >= 0.0):
+            raise ConfigError(f"tracker reinit_margin_m must be >= 0, got {self.reinit_margin_m}")
         if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
             raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
 
@@ -215,6 +227,7 @@ class _Scene:
     tree: cKDTree
     cloud_w: FloatArray
     centroid_w: FloatArray
+    raw_heading_rad: float  # this frame's own plane fit (NaN when none), before smoothing
 
 
 class _StageClock:
@@ -270,6 +283,7 @@ class Tracker:
         self.prev_joints: FloatArray | None = None
         self.prev2_joints: FloatArray | None = None
         self.prev_tracked = False
+        self.score_level: float | None = None
 
     def reset(self) -> None:
         """Forget the previous frame (the next frame initialises from the database)."""
@@ -279,6 +293,7 @@ class Tracker:
         self.prev_joints = None
         self.prev2_joints = None
         self.prev_tracked = False
+        self.score_level = None
 
     def _untracked(self, t_prep: float, n: int) -> FrameOutput:
         self.prev_tracked = False
@@ -333,9 +348,10 @@ class Tracker:
         # the heading after the local hypothesis, whose yaw resolves the sign of the
         # torso plane's axis (viewdir, "Heading through a full turn")
         ref = theta_loc if theta_loc is not None else (None if restart else self.prev_theta)
-        heading = self.view.update(cloud, None if ref is None else float(ref[3])).heading_rad
+        view = self.view.update(cloud, None if ref is None else float(ref[3]))
+        heading = view.heading_rad
         clock.lap("prep")
-        scene = _Scene(ext_w[:k], tree, cloud, frame.centroid_w)
+        scene = _Scene(ext_w[:k], tree, cloud, frame.centroid_w, view.raw_heading_rad)
         if restart:
             best = self._best_candidate(
                 scene, heading, clock, both_signs=self.params.restart_both_signs
@@ -343,6 +359,7 @@ class Tracker:
             if best is None:
                 return self._untracked(clock.ms["prep"], n)
             winner, final, vote_m = 1, best[1], (float("nan"), best[0])
+            self._track_level(best[0])
             if self.params.viewdir.heading_sign == "continuous":
                 self.view.set_heading(float(final[3]))
         else:
@@ -417,13 +434,18 @@ class Tracker:
 
         The best ``restart_candidates`` poses by eq. 2 with the neutral prior (the
         first-frame lookup), under one or both heading signs; with ``with_previous``
-        also the best ``restart_candidates`` of the ordinary lookup (eq. 3 with the
-        previous pose), which can still hold the right pose when the track is off.
+        (re-initialisation) under this frame's unsmoothed plane heading as well, and
+        the best ``restart_candidates`` of the ordinary lookup (eq. 3 with the previous
+        pose), which can still hold the right pose when the track is off.
         """
         prm = self.params
         headings = [heading]
+        raw = scene.raw_heading_rad
+        if with_previous and math.isfinite(raw) and abs(wrap_angle(raw - heading)) > _SAME_HEADING:
+            # the smoothed heading has followed the (wrong) track: this frame's own fit too
+            headings.append(raw)
         if both_signs:
-            headings.append(wrap_angle(heading + math.pi))
+            headings += [wrap_angle(h + math.pi) for h in headings]
         out: list[LookupResult] = []
         for h in headings:
             out.extend(
@@ -496,20 +518,39 @@ class Tracker:
         s_loc = self._score(theta_loc, scene, temporal=True)
         s_db = self._score(theta_db, scene, temporal=True)
         winner, final = (1, theta_db) if s_db < s_loc else (0, theta_loc)
-        if prm.mode == "hybrid" and prm.reinit_vote_m > 0.0:
+        raw_best = min(s_loc, s_db)
+        if prm.temporal_weight > 0.0:
             raw_best = min(
                 self._score(theta_loc, scene, temporal=False),
                 self._score(theta_db, scene, temporal=False),
             )
-            if raw_best > prm.reinit_vote_m:
-                clock.lap("voting")
-                # the heading is known here (continuous through the turn): one sign
-                found = self._best_candidate(
-                    scene, heading, clock, both_signs=False, with_previous=True
-                )
-                if found is not None and found[0] < raw_best:
-                    winner, final = 1, found[1]
+        if prm.mode == "hybrid" and self._needs_reinit(raw_best):
+            clock.lap("voting")
+            # the heading is known here (continuous through the turn): one sign
+            found = self._best_candidate(
+                scene, heading, clock, both_signs=False, with_previous=True
+            )
+            if found is not None and found[0] < raw_best:
+                winner, final, raw_best = 1, found[1], found[0]
+        self._track_level(raw_best)
         return winner, final, (s_loc, s_db)
+
+    def _needs_reinit(self, best_m: float) -> bool:
+        """Whether the better hypothesis explains the cloud badly (``reinit_*``)."""
+        prm = self.params
+        if prm.reinit_vote_m > 0.0 and best_m > prm.reinit_vote_m:
+            return True
+        level = self.score_level
+        return (
+            prm.reinit_margin_m > 0.0 and level is not None and best_m > level + prm.reinit_margin_m
+        )
+
+    def _track_level(self, score_m: float) -> None:
+        """The running level of the final pose's eq. 4 + eq. 5 score in this sequence."""
+        if self.score_level is None:
+            self.score_level = score_m
+        else:
+            self.score_level += _LEVEL_RATE * (score_m - self.score_level)
 
 
 def _frames(reader: SequenceReader, chunk: int) -> Iterator[NDArray[np.float32]]:

@@ -11,18 +11,19 @@ import numpy as np
 import pytest
 
 from posetrack.body.ik import measure_skeleton
-from posetrack.body.skeleton import default_skeleton, forward_kinematics
+from posetrack.body.skeleton import default_skeleton, forward_kinematics, theta_limits
 from posetrack.camera import camera_profile
 from posetrack.config import Config
 from posetrack.database.build import build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
-from posetrack.io.sequence import Sequence, write_sequence
+from posetrack.io.sequence import Sequence, read_sequence, write_sequence
 from posetrack.mocap.motion import Motion, SourceMotion
 from posetrack.mocap.procedural import ProceduralParams, procedural_motion, write_procedural_set
 from posetrack.synth.scene import SceneParams
 from posetrack.synth.sensor import SensorParams
 from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.lookup import (
     LookupIndex,
     LookupParams,
@@ -30,7 +31,7 @@ from posetrack.tracking.lookup import (
     lookup,
     lookup_candidates,
 )
-from posetrack.tracking.tracker import TrackerLoopParams, TrackerParams, track_sequence
+from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, track_sequence
 from posetrack.tracking.viewdir import ViewDirParams
 
 FPS = 30.0
@@ -159,3 +160,40 @@ def test_tracker_table_of_a_config_reaches_the_tracker(tmp_path: Path) -> None:
     prm = load_config(p).tracker_params
     assert prm.restart_candidates == 2 and prm.reinit_vote_m == 0.05
     assert prm.viewdir.heading_sign == "camera"
+
+
+def _joint_error_mm(theta: np.ndarray, tracker: Tracker, seq: Sequence, k: int) -> float:
+    assert seq.joints_cam is not None
+    joints, _ = tracker.corr_model.kinematics(theta)
+    return float(1e3 * np.linalg.norm(world_to_cam(joints) - seq.joints_cam[k], axis=-1).mean())
+
+
+# (with seed 2 the ordinary database hypothesis recovers too, with and without it)
+@pytest.mark.parametrize("seed", [1, 3, 4])
+def test_reinitialisation_recovers_a_lost_track(
+    turn_setup: tuple[PoseDatabase, Path, Sequence], seed: int
+) -> None:
+    """A previous pose that is wrong everywhere (moved, turned, random limbs): the two
+    hypotheses both explain the cloud badly, and the re-initialisation recovers."""
+    db, path, _ = turn_setup
+    seq = read_sequence(path)
+    assert seq.depth_m is not None
+    lo, hi = theta_limits()
+    rng = np.random.default_rng(seed)
+    errors = {}
+    for reinit in (True, False):
+        off = {} if reinit else {"reinit_vote_m": 0.0, "reinit_margin_m": 0.0}
+        tr = Tracker(db, TrackerParams(**off))
+        for k in range(5):
+            tr.step(seq.depth_m[k], seq.background_m, seq.camera)
+        if reinit:
+            assert tr.prev_theta is not None
+            bad = tr.prev_theta.copy()
+            bad[0] += 0.3
+            bad[3] += 0.8
+            bad[6:] = np.clip(rng.uniform(-1.0, 1.0, bad.size - 6), lo[6:], hi[6:])
+        tr.prev_theta = bad.copy()
+        out = tr.step(seq.depth_m[5], seq.background_m, seq.camera)
+        errors[reinit] = _joint_error_mm(out.theta, tr, seq, 5)
+    assert errors[True] < 15.0  # measured about 6 mm: back on the body at once
+    assert errors[False] > 100.0  # the paper's vote keeps a pose far off (200-270 mm)
