@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import json
 import math
 import os
@@ -91,10 +92,21 @@ def _config_file(
     for stage, kv in data.items():
         lines.append(f"[{stage}]")
         for k, v in kv.items():
-            lines.append(f"{k} = {json.dumps(v)}")
+            lines.append(f"{k} = {_toml_value(v)}")
     p = work / f"ablation-{tag}.toml"
     p.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return p
+
+
+def _toml_value(v: Any) -> str:
+    """A scalar as a TOML literal (``inf`` and ``nan`` included)."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return (
+            "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+        )
+    return json.dumps(v)
 
 
 def _tracker_params(config: Path | None, mode: str) -> Any:
@@ -116,10 +128,16 @@ def _database(train: Path, work: Path, reuse: bool, config: Path | None) -> Path
     from posetrack.database.build import build_database
     from posetrack.database.store import write_database
 
-    path = work / "db.h5"
+    cfg = load_config(config)
+    # one database file per database configuration, so that ablations can share a --work
+    key = json.dumps(
+        {k: dataclasses.asdict(getattr(cfg, k)) for k in ("model", "ik", "database")},
+        sort_keys=True,
+    )
+    path = work / f"db-{hashlib.sha256(key.encode()).hexdigest()[:12]}.h5"
     if reuse and path.is_file():
         return path
-    db, _ = build_database([train], load_config(config), command="benchmarks/accuracy.py")
+    db, _ = build_database([train], cfg, command="benchmarks/accuracy.py")
     write_database(db, path)
     return path
 

@@ -182,8 +182,8 @@ def test_reinitialisation_recovers_a_lost_track(
     rng = np.random.default_rng(seed)
     errors = {}
     for reinit in (True, False):
-        off = {} if reinit else {"reinit_vote_m": 0.0, "reinit_margin_m": 0.0}
-        tr = Tracker(db, TrackerParams(**off))
+        prm = TrackerParams() if reinit else TrackerParams(reinit_vote_m=0.0, reinit_margin_m=0.0)
+        tr = Tracker(db, prm)
         for k in range(5):
             tr.step(seq.depth_m[k], seq.background_m, seq.camera)
         if reinit:
