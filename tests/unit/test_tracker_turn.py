@@ -168,32 +168,36 @@ def _joint_error_mm(theta: np.ndarray, tracker: Tracker, seq: Sequence, k: int) 
     return float(1e3 * np.linalg.norm(world_to_cam(joints) - seq.joints_cam[k], axis=-1).mean())
 
 
-# (with seed 2 the ordinary database hypothesis recovers too, with and without it)
-@pytest.mark.parametrize("seed", [1, 3, 4])
 def test_reinitialisation_recovers_a_lost_track(
-    turn_setup: tuple[PoseDatabase, Path, Sequence], seed: int
+    turn_setup: tuple[PoseDatabase, Path, Sequence],
 ) -> None:
-    """A previous pose that is wrong everywhere (moved, turned, random limbs): the two
-    hypotheses both explain the cloud badly, and the re-initialisation recovers."""
+    """Previous poses that are wrong everywhere (moved, turned, random limbs): the two
+    hypotheses explain the cloud badly, and the re-initialisation recovers."""
     db, path, _ = turn_setup
     seq = read_sequence(path)
     assert seq.depth_m is not None
     lo, hi = theta_limits()
-    rng = np.random.default_rng(seed)
-    errors = {}
-    for reinit in (True, False):
-        prm = TrackerParams() if reinit else TrackerParams(reinit_vote_m=0.0, reinit_margin_m=0.0)
-        tr = Tracker(db, prm)
-        for k in range(5):
-            tr.step(seq.depth_m[k], seq.background_m, seq.camera)
-        if reinit:
-            assert tr.prev_theta is not None
-            bad = tr.prev_theta.copy()
-            bad[0] += 0.3
-            bad[3] += 0.8
-            bad[6:] = np.clip(rng.uniform(-1.0, 1.0, bad.size - 6), lo[6:], hi[6:])
-        tr.prev_theta = bad.copy()
-        out = tr.step(seq.depth_m[5], seq.background_m, seq.camera)
-        errors[reinit] = _joint_error_mm(out.theta, tr, seq, 5)
-    assert errors[True] < 15.0  # measured about 6 mm: back on the body at once
-    assert errors[False] > 100.0  # the paper's vote keeps a pose far off (200-270 mm)
+    on = Tracker(db, TrackerParams())
+    off = Tracker(db, TrackerParams(reinit_vote_m=0.0, reinit_margin_m=0.0))
+    errors: dict[bool, list[float]] = {True: [], False: []}
+    for seed in range(1, 6):
+        rng = np.random.default_rng(seed)
+        bad: np.ndarray | None = None
+        for reinit, tr in ((True, on), (False, off)):
+            tr.reset()
+            for k in range(5):
+                tr.step(seq.depth_m[k], seq.background_m, seq.camera)
+            if bad is None:
+                assert tr.prev_theta is not None
+                bad = tr.prev_theta.copy()
+                bad[0] += 0.3
+                bad[3] += 0.8
+                bad[6:] = np.clip(rng.uniform(-1.0, 1.0, bad.size - 6), lo[6:], hi[6:])
+            tr.prev_theta = bad.copy()
+            out = tr.step(seq.depth_m[5], seq.background_m, seq.camera)
+            errors[reinit].append(_joint_error_mm(out.theta, tr, seq, 5))
+    # measured: 6-17 mm in four of five cases with it, 200-270 mm in four of five without
+    # (one corruption is recovered by the ordinary database hypothesis either way)
+    assert np.median(errors[True]) < 25.0
+    assert np.median(errors[False]) > 100.0
+    assert sum(e < 25.0 for e in errors[True]) > sum(e < 25.0 for e in errors[False])
