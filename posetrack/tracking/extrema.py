@@ -4,16 +4,33 @@ Pipeline
 --------
 1. **Graph.**  One node per cloud point.  A node is joined to each of its 8 pixel
    neighbours that is also a cloud point, with the 3-D distance as weight, when that
-   distance is below :attr:`ExtremaParams.edge_threshold_m`.  The adjacency is written
-   row by row straight into CSR form (both directions of each edge; each distance is
-   computed twice, which is cheaper than a scattered second pass).
+   distance is below :attr:`ExtremaParams.edge_threshold_m` **and** (beyond the paper)
+   the depth step ``|Δz|`` of the two points is at most
+   :attr:`ExtremaParams.max_depth_step_m`.  A limb lying in front of the torso meets it
+   in the image along a contact line with a depth step of a few centimetres; wherever
+   the noise brings the two surfaces within the 3-D threshold an edge joins them, and
+   one such edge is a short cut that makes the hand's tip geodesically close to the
+   centre.  The depth-step test cuts these edges while keeping the steps of a slanted
+   surface (a 60° slope at 3 m is 2.4 cm per pixel at full resolution).  A step limit
+   at or above the 3-D threshold is no test at all (``|Δz|`` never exceeds the 3-D
+   length): the paper's graph.  The adjacency is written row by row straight into CSR
+   form (both directions of each edge; each distance is computed twice, which is
+   cheaper than a scattered second pass).
 2. **Components.**  Union–find over the edges (path compression, union by size).
-   Components with fewer than :attr:`ExtremaParams.min_component_nodes` nodes are
-   dropped; the largest one (ties: the one holding the smallest node index) is the torso
-   and is always kept.  Every other kept component is joined to the torso by **one** edge
-   between their closest pair of points (3-D distance).  The pair is found exactly by a
+   The largest component (ties: the one holding the smallest node index) is the torso
+   and is always kept.  The others are *candidates* when they have at least
+   :attr:`ExtremaParams.min_component_nodes` nodes and, with the default
+   ``bridging = "plausible"`` (beyond the paper), at least
+   :attr:`ExtremaParams.min_bridge_share` of the cloud's N points.  Each candidate is
+   joined to the torso by **one** edge between their closest pair of points (3-D
+   distance) if that pair is closer than :attr:`ExtremaParams.max_bridge_m` (always with
+   ``bridging = "all"``, the paper's reading); the other components are dropped: their
+   nodes are never reached, so never extrema.  Noise specks on the floor and the walls
+   are small and far from the body, and with the paper's bridging a speck 0.8 m away
+   becomes one of the first extrema through its bridge.  The pair is found exactly by a
    sweep: the torso's points are sorted by x, and for each point of the component only
-   torso points whose |Δx| does not exceed the best distance so far are examined.
+   torso points whose |Δx| does not exceed the best distance so far (initially the
+   bridge limit) are examined.
 3. **Source.**  The kept point nearest the centroid of the kept points.
 4. **Extrema.**  Incremental Dijkstra (below), or the restart reference.
 
@@ -62,8 +79,10 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 BoolArray = NDArray[np.bool_]
 Variant = Literal["incremental", "restart"]
+Bridging = Literal["plausible", "all"]
 
 __all__ = [
+    "Bridging",
     "ExtremaGraph",
     "ExtremaParams",
     "ExtremaResult",
@@ -103,6 +122,26 @@ class ExtremaParams:
         extrema within 0.2 m of the end effectors in 78 % of the frames at both
         resolutions; 8 dropped half resolution to 69 %, 1 or 2 ruined full resolution.
         The largest component is always kept, whatever its size.
+    max_depth_step_m : float
+        **[choice]** Beyond the paper: an edge also needs a depth step ``|Δz|`` (the
+        difference of the two points' z coordinates, along the optical axis in the
+        camera frame and in ``W``) of at most this, metres (finite, > 0).  Default 0.05.
+        Any value ``>= edge_threshold_m`` gives the paper's graph (0.07 with the default
+        threshold).  MEASURED
+    bridging : {"plausible", "all"}
+        **[choice]** Which components are joined to the torso (module docstring, step 2).
+        ``"all"``, the paper's reading: every component of at least
+        ``min_component_nodes`` nodes, however far.  ``"plausible"`` (default): only those
+        that may be body parts, with at least ``min_bridge_share`` of the cloud's points
+        **and** a bridge shorter than ``max_bridge_m``.
+    min_bridge_share : float
+        ``"plausible"`` bridging: the smallest component joined, as a share of the
+        cloud's N points, in [0, 1) (0.005: 8 to 15 nodes for 1500 to 3000 points).
+    max_bridge_m : float
+        ``"plausible"`` bridging: bridges must be shorter than this, metres (finite, >
+        0).  Default 0.5: on the rendered ``standard`` suite 95 % of the components that
+        are body parts (a hand or foot cut off by an occlusion) lie within 0.25 m of the
+        torso component, a few up to 0.6 m, while noise specks lie 0.25 to 0.9 m away.
     n_extrema : int
         Number of extrema to extract (the vote of §3.4 uses 20).
     n_features : int
@@ -111,6 +150,10 @@ class ExtremaParams:
 
     edge_threshold_m: float = 0.07
     min_component_nodes: int = 4
+    max_depth_step_m: float = 0.05
+    bridging: Bridging = "plausible"
+    min_bridge_share: float = 0.005
+    max_bridge_m: float = 0.5
     n_extrema: int = 20
     n_features: int = 5
 
@@ -123,6 +166,19 @@ class ExtremaParams:
                 f"extrema.min_component_nodes must be an integer >= 1, "
                 f"got {self.min_component_nodes}"
             )
+        t = self.max_depth_step_m
+        if isinstance(t, bool) or not (isinstance(t, int | float) and math.isfinite(t) and t > 0.0):
+            raise ConfigError(f"extrema.max_depth_step_m must be positive and finite, got {t}")
+        if self.bridging not in ("plausible", "all"):
+            raise ConfigError(
+                f"extrema.bridging must be 'plausible' or 'all', got {self.bridging!r}"
+            )
+        t = self.min_bridge_share
+        if isinstance(t, bool) or not (isinstance(t, int | float) and 0.0 <= t < 1.0):
+            raise ConfigError(f"extrema.min_bridge_share must be in [0, 1), got {t}")
+        t = self.max_bridge_m
+        if isinstance(t, bool) or not (isinstance(t, int | float) and math.isfinite(t) and t > 0.0):
+            raise ConfigError(f"extrema.max_bridge_m must be positive and finite, got {t}")
         if not (_is_int(self.n_extrema) and self.n_extrema >= 1):
             raise ConfigError(f"extrema.n_extrema must be an integer >= 1, got {self.n_extrema}")
         if not (_is_int(self.n_features) and 1 <= self.n_features <= self.n_extrema):
@@ -276,9 +332,17 @@ class ExtremaResult:
 
 @numba.njit(cache=True)
 def _neighbour_csr(
-    cloud: FloatArray, pixel_index: IntArray, h: int, w: int, threshold_m: float
+    cloud: FloatArray,
+    pixel_index: IntArray,
+    h: int,
+    w: int,
+    threshold_m: float,
+    max_step_m: float,
 ) -> tuple[IntArray, IntArray, FloatArray, int]:
     """CSR of the pixel-neighbour edges below the threshold (step 1).
+
+    An edge needs a 3-D length below ``threshold_m`` and a depth step ``|Δz|`` of at
+    most ``max_step_m`` (``inf``: no such test).
 
     Row ``i`` lists the 8-neighbours of node ``i`` in a fixed order (row above left to
     right, same row left then right, row below left to right).  Both directions of an
@@ -318,7 +382,7 @@ def _neighbour_csr(
                 dy = cloud[i, 1] - cloud[j, 1]
                 dz = cloud[i, 2] - cloud[j, 2]
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if d < threshold_m:
+                if d < threshold_m and abs(dz) <= max_step_m:
                     indices[m] = j
                     weights[m] = d
                     m += 1
@@ -424,9 +488,13 @@ def _union_find(indptr: IntArray, indices: IntArray) -> tuple[IntArray, IntArray
 
 @numba.njit(cache=True)
 def _bridges(
-    cloud: FloatArray, labels: IntArray, sizes: IntArray, min_nodes: int
+    cloud: FloatArray, labels: IntArray, sizes: IntArray, min_nodes: int, max_len: float
 ) -> tuple[int, BoolArray, IntArray, FloatArray]:
-    """Torso label, kept mask and one closest-pair bridge per kept non-torso component."""
+    """Torso label, kept mask and one closest-pair bridge per kept non-torso component.
+
+    Candidates: components of at least ``min_nodes`` nodes.  A candidate is kept when its
+    closest pair to the torso is shorter than ``max_len`` (``inf``: always).
+    """
     n = labels.shape[0]
     n_comp = sizes.shape[0]
     torso = 0
@@ -435,9 +503,6 @@ def _bridges(
             torso = c
     keep_comp = sizes >= min_nodes
     keep_comp[torso] = True
-    kept = np.empty(n, dtype=np.bool_)
-    for i in range(n):
-        kept[i] = keep_comp[labels[i]]
     # nodes grouped by component, ascending node index within a group (counting sort)
     start = np.zeros(n_comp + 1, dtype=np.int64)
     for c in range(n_comp):
@@ -455,6 +520,9 @@ def _bridges(
     br = np.empty((n_br, 2), dtype=np.int64)
     bw = np.empty(n_br)
     if n_br == 0:
+        kept = np.empty(n, dtype=np.bool_)
+        for i in range(n):
+            kept[i] = keep_comp[labels[i]]
         return torso, kept, br, bw
     # torso nodes sorted by x (the order among equal x does not matter: the comparison
     # below is lexicographic, so the result is the same)
@@ -467,10 +535,11 @@ def _bridges(
     xs = tx[order]
     ts = tn[order]
     q = 0
+    max2 = max_len * max_len
     for c in range(n_comp):
         if c == torso or not keep_comp[c]:
             continue
-        best2 = np.inf
+        best2 = max2  # only pairs strictly shorter than max_len are accepted
         ba = -1
         bb = -1
         for s in range(start[c], start[c + 1]):
@@ -495,11 +564,17 @@ def _bridges(
                         ba = a
                         bb = b
                     k = k + 1 if direction == 0 else k - 1
+        if ba < 0:
+            keep_comp[c] = False  # no torso point within max_len: dropped
+            continue
         br[q, 0] = ba
         br[q, 1] = bb
         bw[q] = math.sqrt(best2)
         q += 1
-    return torso, kept, br, bw
+    kept = np.empty(n, dtype=np.bool_)
+    for i in range(n):
+        kept[i] = keep_comp[labels[i]]
+    return torso, kept, br[:q].copy(), bw[:q].copy()
 
 
 @numba.njit(cache=True)
@@ -701,8 +776,12 @@ def _check_cloud(
     return cloud, pix, h, w
 
 
-def _threshold_graph(cloud: FloatArray, pix: IntArray, h: int, w: int, threshold_m: float) -> Graph:
-    indptr, indices, weights, status = _neighbour_csr(cloud, pix, h, w, float(threshold_m))
+def _threshold_graph(
+    cloud: FloatArray, pix: IntArray, h: int, w: int, threshold_m: float, max_step_m: float
+) -> Graph:
+    indptr, indices, weights, status = _neighbour_csr(
+        cloud, pix, h, w, float(threshold_m), float(max_step_m)
+    )
     if status == 1:
         raise ValueError(f"pixel_index must lie in [0, {h * w}) for an image of {h}x{w}")
     if status == 2:
@@ -715,6 +794,8 @@ def build_graph(
     pixel_index: NDArray[np.integer],
     image_shape: tuple[int, int],
     threshold_m: float,
+    *,
+    max_depth_step_m: float = math.inf,
 ) -> Graph:
     """The pixel-neighbourhood graph of a cloud (step 1 of the module docstring).
 
@@ -729,6 +810,9 @@ def build_graph(
         Image size, pixels.
     threshold_m : float
         Edges are kept when their 3-D length is strictly below this, metres.
+    max_depth_step_m : float
+        ... and their depth step ``|Δz|`` (z: the optical axis, in the camera frame and
+        in ``W``) at most this, metres (default ``inf``: no such test, the paper's graph).
 
     Returns
     -------
@@ -744,7 +828,7 @@ def build_graph(
     ([0, 1, 2, 2], [1, 0])
     """
     cloud, pix, h, w = _check_cloud(cloud_w, pixel_index, image_shape)
-    return _threshold_graph(cloud, pix, h, w, threshold_m)
+    return _threshold_graph(cloud, pix, h, w, threshold_m, max_depth_step_m)
 
 
 def union_find_components(
@@ -776,6 +860,14 @@ def union_find_components(
         np.zeros(int(n_nodes) + 1, dtype=np.int64), a[:0], np.zeros(0), a, b, np.ones(a.shape[0])
     )
     return _union_find(g[0], g[1])
+
+
+def _bridge_limits(prm: ExtremaParams, n: int) -> tuple[int, float]:
+    """Smallest component and longest bridge (metres) of the bridging rule for N = n."""
+    if prm.bridging == "all":
+        return prm.min_component_nodes, math.inf
+    share_nodes = math.ceil(prm.min_bridge_share * n)
+    return max(prm.min_component_nodes, share_nodes), float(prm.max_bridge_m)
 
 
 def prepare_graph(
@@ -818,10 +910,11 @@ def prepare_graph(
             graph_seconds=0.0,
             components_seconds=0.0,
         )
-    graph = _threshold_graph(cloud, pix, h, w, prm.edge_threshold_m)
+    graph = _threshold_graph(cloud, pix, h, w, prm.edge_threshold_m, prm.max_depth_step_m)
     t1 = time.perf_counter()
     labels, sizes = _union_find(graph.indptr, graph.indices)
-    torso, kept, br, bw = _bridges(cloud, labels, sizes, prm.min_component_nodes)
+    min_nodes, max_len = _bridge_limits(prm, n)
+    torso, kept, br, bw = _bridges(cloud, labels, sizes, min_nodes, max_len)
     source = _nearest_centroid(cloud, kept)
     t2 = time.perf_counter()
     if br.shape[0]:

@@ -46,8 +46,8 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 
-def _params(**kw: float) -> ExtremaParams:
-    base: dict[str, float] = {"min_component_nodes": 1, "n_features": 1}
+def _params(**kw: float | str) -> ExtremaParams:
+    base: dict[str, float | str] = {"min_component_nodes": 1, "n_features": 1}
     base.update(kw)
     return ExtremaParams(**base)  # type: ignore[arg-type]
 
@@ -281,9 +281,13 @@ def test_small_component_is_dropped_and_never_an_extremum() -> None:
     assert res.n_components == 2 and res.n_kept_components == 1 and res.n_kept_nodes == 30
     assert res.indices.size == 29  # every kept node but the source, then it stops
     assert res.indices.max() < 30
-    # kept (min 3), the far blob is bridged and its end is the first extremum
-    res = geodesic_extrema(pts, pix, (3, 40), _params(min_component_nodes=3, n_extrema=1))
+    # kept (min 3), the paper's bridging joins the far blob, and its end is the first
+    # extremum; the plausible bridging drops it: 1.3 m away (max_bridge_m 0.5 m)
+    old = _params(min_component_nodes=3, n_extrema=1, bridging="all")
+    res = geodesic_extrema(pts, pix, (3, 40), old)
     assert res.n_kept_components == 2 and res.indices.tolist() == [32]
+    res = geodesic_extrema(pts, pix, (3, 40), _params(min_component_nodes=3, n_extrema=1))
+    assert res.n_kept_components == 1 and res.indices.tolist() == [29]
 
 
 def test_largest_component_is_kept_even_when_small() -> None:

@@ -16,9 +16,10 @@ from posetrack.synth.sensor import SensorParams, sensor_profile
 from posetrack.synth.suites import procedural_as_motion
 from posetrack.synth.synthesize import SynthParams, synthesize
 from posetrack.tracking.frames import cam_to_world
-from posetrack.tracking.prepare import PreparedFrame, PrepParams, Resolution, prepare
+from posetrack.tracking.prepare import Contour, PreparedFrame, PrepParams, Resolution, prepare
 
-RAW = PrepParams(erode=False, median=False)
+RAW = PrepParams(contour="none", median=False)
+ERODE = PrepParams(contour="erode", median=False)
 
 
 def _cam(w: int, h: int, kind: str = "z") -> Camera:
@@ -35,7 +36,7 @@ def _cam(w: int, h: int, kind: str = "z") -> Camera:
         {"margin_m": float("nan")},
         {"max_range_m": 0.0},
         {"erosion_connectivity": 6},
-        {"erode": 1},
+        {"contour": "erosion"},
         {"median": "yes"},
         {"resolution": "quarter"},
         {"half_min_pixels": 0},
@@ -51,9 +52,9 @@ def test_bad_params_raise_config_error(kwargs: dict[str, object]) -> None:
 
 def test_default_params() -> None:
     p = PrepParams()
-    assert (p.margin_m, p.erode, p.erosion_connectivity, p.median, p.resolution) == (
+    assert (p.margin_m, p.contour, p.erosion_connectivity, p.median, p.resolution) == (
         0.10,
-        True,
+        "mixed",
         8,
         True,
         "full",
@@ -115,7 +116,7 @@ def _block_minus_corner() -> tuple[np.ndarray, np.ndarray]:
 
 def test_erosion_8_neighbourhood_by_hand() -> None:
     d, bg = _block_minus_corner()
-    out = prepare(d, bg, _cam(7, 7), PrepParams(median=False))
+    out = prepare(d, bg, _cam(7, 7), ERODE)
     expected = np.zeros((7, 7), dtype=bool)
     expected[2:5, 2:5] = True
     expected[4, 4] = False  # its diagonal neighbour (5, 5) is background
@@ -124,7 +125,7 @@ def test_erosion_8_neighbourhood_by_hand() -> None:
 
 def test_erosion_4_neighbourhood_by_hand() -> None:
     d, bg = _block_minus_corner()
-    out = prepare(d, bg, _cam(7, 7), PrepParams(median=False, erosion_connectivity=4))
+    out = prepare(d, bg, _cam(7, 7), dataclasses.replace(ERODE, erosion_connectivity=4))
     expected = np.zeros((7, 7), dtype=bool)
     expected[2:5, 2:5] = True  # (4, 4) has only a diagonal background neighbour
     np.testing.assert_array_equal(out.mask, expected)
@@ -132,7 +133,7 @@ def test_erosion_4_neighbourhood_by_hand() -> None:
 
 def test_erosion_off_keeps_the_contour() -> None:
     d, bg = _block_minus_corner()
-    out = prepare(d, bg, _cam(7, 7), PrepParams(erode=False, median=False))
+    out = prepare(d, bg, _cam(7, 7), RAW)
     np.testing.assert_array_equal(out.mask, d < 2.5)
 
 
@@ -140,18 +141,18 @@ def test_erosion_ignores_the_image_border_and_holes_by_default() -> None:
     cam = _cam(5, 4)
     bg = np.full((4, 5), 3.0)
     d = np.full((4, 5), 2.0)
-    full = prepare(d, bg, cam, PrepParams(median=False))
+    full = prepare(d, bg, cam, ERODE)
     assert full.mask.all()  # the border is not a depth edge
     d[0, 4] = 0.0  # a hole in the corner
-    out = prepare(d, bg, cam, PrepParams(median=False))
+    out = prepare(d, bg, cam, ERODE)
     expected = np.ones((4, 5), dtype=bool)
     expected[0, 4] = False  # only the hole itself: a hole is not a depth edge
     np.testing.assert_array_equal(out.mask, expected)
-    out = prepare(d, bg, cam, PrepParams(median=False, erode_at_holes=True))
+    out = prepare(d, bg, cam, dataclasses.replace(ERODE, erode_at_holes=True))
     expected[0:2, 3:5] = False  # the hole and its 3 in-image neighbours
     np.testing.assert_array_equal(out.mask, expected)
     d[3, 0] = 3.0  # a background pixel in the other corner: a real contour
-    out = prepare(d, bg, cam, PrepParams(median=False))
+    out = prepare(d, bg, cam, ERODE)
     expected = np.ones((4, 5), dtype=bool)
     expected[0, 4] = False
     expected[2:4, 0:2] = False  # the background pixel and its 3 in-image neighbours
@@ -171,7 +172,7 @@ def test_median_of_a_window_with_an_outlier() -> None:
             [1.98, 2.03, 2.01],
         ]
     )
-    out = prepare(d, bg, cam, PrepParams(erode=False))
+    out = prepare(d, bg, cam, PrepParams(contour="none"))
     z = out.points_cam[..., 2]
     # centre: sorted 1.95 1.98 2.00 2.01 [2.02] 2.03 2.05 2.10 5.00
     assert z[1, 1] == pytest.approx(2.02, abs=1e-12)
@@ -191,7 +192,7 @@ def test_median_ignores_background_and_holes() -> None:
             [3.0, 2.4, 2.3],  # background
         ]
     )
-    out = prepare(d, bg, cam, PrepParams(erode=False))
+    out = prepare(d, bg, cam, PrepParams(contour="none"))
     # centre window's foreground: 2.0, 2.2, 2.1, 2.4, 2.3 → 2.2
     assert out.points_cam[1, 1, 2] == pytest.approx(2.2, abs=1e-12)
     # (2, 2): 2.1, 2.4, 2.3 → 2.3 (the NaN and the background 3.0 are left out)
@@ -205,7 +206,7 @@ def test_median_matches_numpy_on_random_windows() -> None:
     bg = np.full((9, 12), 4.0)
     d = rng.uniform(1.5, 3.5, size=(9, 12))
     d[rng.random(d.shape) < 0.2] = 0.0
-    out = prepare(d, bg, cam, PrepParams(erode=False))
+    out = prepare(d, bg, cam, PrepParams(contour="none"))
     fg = d > 0
     for v in range(9):
         for u in range(12):
@@ -344,7 +345,9 @@ def test_nan_pixels_inside_a_person_are_holes() -> None:
     d[3, 3] = np.nan
     out = prepare(d, bg, cam)
     assert out.n_points == 49 - 1 and np.isfinite(out.cloud_w).all()
-    out = prepare(d, bg, cam, PrepParams(erode_at_holes=True))
+    out = prepare(d, bg, cam, PrepParams(contour="erode"))
+    assert out.n_points == 49 - 1
+    out = prepare(d, bg, cam, PrepParams(contour="erode", erode_at_holes=True))
     assert out.n_points == 49 - 9 and np.isfinite(out.cloud_w).all()
 
 
@@ -380,7 +383,7 @@ def test_rendered_clean_mask_is_the_person_minus_its_contour(
         d = clean[k].astype(np.float64)
         person = (d > 0) & (d < bg - 0.1)
         contourless = ndimage.binary_erosion(person, np.ones((3, 3)), border_value=1)
-        out = prepare(clean[k], bg, cam)
+        out = prepare(clean[k], bg, cam, PrepParams(contour="erode"))
         assert person.sum() > 1500
         np.testing.assert_array_equal(out.mask, contourless)
         # the clean person is smooth: the median changes z by millimetres only
@@ -389,25 +392,45 @@ def test_rendered_clean_mask_is_the_person_minus_its_contour(
         assert np.percentile(dz, 99) < 0.02
 
 
-def test_rendered_noisy_few_mixed_pixels_survive(
+def test_rendered_clean_mask_of_the_mixed_filter_is_the_person(
     wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    """Without mixed pixels the filter keeps the person, its contour too (all but 1 pixel
+    in 6 frames); the median at the contour moves z by up to 3.5 cm (99th percentile)."""
+    cam, clean, _, bg = wave_pair
+    for k in range(0, clean.shape[0], 5):
+        d = clean[k].astype(np.float64)
+        person = (d > 0) & (d < bg - 0.1)
+        out = prepare(clean[k], bg, cam)
+        assert not (out.mask & ~person).any()
+        assert out.mask.sum() >= person.sum() - 2
+        dz = np.abs(out.points_cam[..., 2] - radial_to_z(d, cam))[out.mask]
+        assert np.percentile(dz, 99) < 0.04
+
+
+@pytest.mark.parametrize("contour", ["erode", "mixed"])
+def test_rendered_noisy_few_mixed_pixels_survive(
+    wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray], contour: Contour
 ) -> None:
     """Mixed pixels: measured more than 15 cm from the clean surface at their pixel.
 
-    Of the mixed pixels that pass the foreground test, about 8 % survive the erosion and
-    about 1.3 % the median too (0.4 % of the cloud); the rest of the mask covers 95 % of
-    the clean person minus its contour.
+    Of the mixed pixels that pass the foreground test, about 5 % survive the erosion and
+    1.0 % the median too (0.45 % of the cloud), while the mask covers only 75 % of the
+    clean person.  The mixed-pixel filter lets 2.1 % through and the median hardly
+    changes that (2.1 %, 0.8 % of the cloud: pixels just outside the person that took
+    its depth, one pixel too wide a silhouette), and the mask covers 86 % of the person.
     """
     cam, clean, noisy, bg = wave_pair
     n_mixed = n_surviving = n_cloud = 0
     n_surviving_raw = 0
+    coverage = []
     for k in range(clean.shape[0]):
         c = clean[k].astype(np.float64)
         n = noisy[k].astype(np.float64)
         zc = radial_to_z(c, cam)
         mixed = (np.abs(n - c) > 0.15) & (n > 0) & (n < bg - 0.1)
-        out = prepare(noisy[k], bg, cam)
-        raw = prepare(noisy[k], bg, cam, PrepParams(median=False))
+        out = prepare(noisy[k], bg, cam, PrepParams(contour=contour))
+        raw = prepare(noisy[k], bg, cam, PrepParams(contour=contour, median=False))
         bad = out.mask & (np.abs(out.points_cam[..., 2] - zc) > 0.15)
         bad_raw = raw.mask & (np.abs(raw.points_cam[..., 2] - zc) > 0.15)
         n_mixed += int(mixed.sum())
@@ -415,9 +438,15 @@ def test_rendered_noisy_few_mixed_pixels_survive(
         n_surviving_raw += int(bad_raw.sum())
         n_cloud += out.n_points
         person = (c > 0) & (c < bg - 0.1)
-        ref = ndimage.binary_erosion(person, np.ones((3, 3)), border_value=1)
-        assert (out.mask & ref).sum() >= 0.9 * ref.sum()
+        coverage.append((out.mask & person).sum() / person.sum())
     assert n_mixed > 3000  # the sensor made plenty of them
-    assert n_surviving_raw < 0.15 * n_mixed  # erosion removes most
-    assert n_surviving < 0.03 * n_mixed  # the median most of the rest
-    assert n_surviving < 0.01 * n_cloud
+    if contour == "erode":
+        assert n_surviving_raw < 0.08 * n_mixed  # erosion removes most
+        assert n_surviving < 0.015 * n_mixed  # the median most of the rest
+        assert n_surviving < 0.006 * n_cloud
+        assert 0.7 < min(coverage) < 0.8
+    else:
+        assert n_surviving_raw < 0.03 * n_mixed
+        assert n_surviving < 0.03 * n_mixed
+        assert n_surviving < 0.01 * n_cloud
+        assert min(coverage) > 0.84
