@@ -125,9 +125,12 @@ class ExtremaParams:
     max_depth_step_m : float
         **[choice]** Beyond the paper: an edge also needs a depth step ``|Δz|`` (the
         difference of the two points' z coordinates, along the optical axis in the
-        camera frame and in ``W``) of at most this, metres (finite, > 0).  Default 0.05.
-        Any value ``>= edge_threshold_m`` gives the paper's graph (0.07 with the default
-        threshold).  MEASURED
+        camera frame and in ``W``) of at most this, metres (finite, > 0).  Any value
+        ``>= edge_threshold_m`` gives the paper's graph (0.07 with the default
+        threshold).  Default 0.05, measured on the rendered ``standard`` suite (1158
+        frames): all five end effectors are among the first five extrema in 36 % of the
+        frames (paper's graph 32 %; 0.04: 36 % but the head drops from 99 % to 96 %,
+        its neck is steep; 0.03: 31 %; 0.02 cuts the body apart: 15 %).
     bridging : {"plausible", "all"}
         **[choice]** Which components are joined to the torso (module docstring, step 2).
         ``"all"``, the paper's reading: every component of at least

@@ -43,12 +43,16 @@ Steps (:func:`prepare`), all at the input resolution
      a body cut by the border keeps its border pixels.
    * ``"none"``: no contour deletion.
 
-   On the rendered ``standard`` suite (SR4000 and Kinect, 1158 frames, the tracker's
-   defaults otherwise) the erosion keeps 73 % of the pixels where the actor's hands are
-   rendered (within 5 cm of their true depth) and 70 % of the feet; the mixed-pixel
-   filter 83 % and 87 %, as many as without any contour deletion, while 99.7 % of its
-   cloud lies within 5 cm of the actor's surface (erosion 99.8 %).  Without contour
-   deletion half of the cloud is mixed pixels and background noise.
+   Measured on the SR4000 sequences of the rendered ``standard`` and ``quick`` suites
+   (665 frames; ``scripts/diag_extrema.py``): of the pixels where the actor's hands are
+   rendered, the erosion leaves 41 % in the cloud within 5 cm of their true depth, the
+   mixed-pixel filter 64 % (feet: 44 % and 79 %; the whole actor 77 % and 87 %), while
+   98.5 % of the cloud lies within 5 cm of the actor's surface with either.  Without
+   contour deletion more than half of the cloud is mixed pixels and background noise.
+   The tolerance (0.12 m) and the speck size (16) were chosen on the whole suites:
+   0.10 to 0.20 m give the same extrema within 2 %, larger tolerances keep more mixed
+   pixels (19, 22 and 33 bad points per frame at 0.10, 0.12 and 0.20 m), 0.06 m tracks
+   5 mm worse; with 8 pixels wall specks of 9 to 12 pixels stay and become extrema.
 4. **Depth kind.**  Radial distances become z depths, ``z = r / ‖((u − cx)/fx,
    (v − cy)/fy, 1)‖``, so that everything below works on z, which is the same along
    neighbouring rays of a fronto-parallel surface.
@@ -79,9 +83,12 @@ whether that is enough is the tracker's business.  Wrong array *shapes* are prog
 errors (``ValueError``).
 
 The work is done by numba kernels, one pass over the image per step (the median sorts
-each window with a branch-free network), compiled once and cached on disk
-(``cache=True``): about 0.2 ms per 176×144 SR4000 frame on one core, at full and at half
-resolution alike (half resolution still prepares the full image, then reduces it).
+each window with a branch-free network; the speck removal is one flood fill that looks
+at each pixel about once), compiled once and cached on disk (``cache=True``).  A
+176×144 SR4000 frame takes 0.86 ms on one core of the development machine with the
+mixed-pixel filter and 0.67 ms with the erosion (median over 547 frames, fastest of 7
+runs), at full and at half resolution alike (half resolution still prepares the full
+image, then reduces it).
 """
 
 from __future__ import annotations
@@ -124,7 +131,16 @@ class PrepParams:
     mixed_tolerance_m : float
         Mixed-pixel filter: a foreground pixel is deleted when its depth lies more than
         this behind the nearest *and* more than this in front of the farthest depth of
-        its 3×3 window, metres (> 0; 0.10).  MEASURED
+        its 3×3 window, metres (finite, > 0; 0.12).  Above 0.10 m so that where a hand
+        held up to 10 cm in front of the torso meets the torso and the background, the
+        torso's pixels stay.
+    speck_max_pixels : int
+        Mixed-pixel filter: connected pieces of at most this many pixels are deleted
+        (>= 0; 0 = no speck removal; 16, at the input resolution).
+    speck_step_m : float
+        Mixed-pixel filter: two neighbouring pixels belong to one piece when their
+        depths differ by at most this, metres (finite, > 0; 0.3: a hand held in front of
+        the torso is part of the body's piece, noise on a wall 2 m behind it is not).
     erosion_connectivity : int
         Neighbourhood of the erosion: 8 (the 3×3 window, default) or 4.
     erode_at_holes : bool

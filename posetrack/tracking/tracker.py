@@ -570,13 +570,16 @@ def estimate_cloud_scale(reader: SequenceReader, db: PoseDatabase, params: Track
     the same camera, over the same background, at the frame's cloud centroid, and
     prepared the same way; the ratio of its vertical extent to the frame's is that
     frame's scale (so the camera's view, the erosion and the percentiles affect both
-    alike).  The median over the frames is returned, clipped to [0.8, 1.25].
+    alike), both prepared with the one-pixel erosion.  The median over the frames is
+    returned, clipped to [0.8, 1.25].
     """
     seq = reader.sequence
     cam = seq.camera
     f = int(seq.frame_times_s.shape[0])
     picks = np.unique(np.linspace(0, f - 1, min(f, params.scale_frames)).round().astype(int))
-    prep = replace(params.prep, cloud_scale=1.0, resolution="full")
+    # the one-pixel erosion, whatever the tracker's contour step: it trims raised hands
+    # (thin) from both extents, which a waving actor's would otherwise stretch
+    prep = replace(params.prep, cloud_scale=1.0, resolution="full", contour="erode")
     mesh = build_mesh(db.skeleton)
     neutral = neutral_pose()
     rest_w = SkinModel.build(db.skeleton, mesh, np.arange(mesh.n_vertices)).skin(neutral)
