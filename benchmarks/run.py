@@ -63,6 +63,12 @@ def bench_build_db(train: Path, out_dir: Path) -> dict[str, Any]:
         run = subprocess.run(cmd, check=True, capture_output=True, text=True)
         wall = time.perf_counter() - t0
         peak_kib = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    from posetrack.mocap.load import find_motion_files
+    from posetrack.mocap.readers import read_source
+
+    t0 = time.perf_counter()
+    n_parsed = sum(read_source(p).n_frames for p in find_motion_files([train]))
+    parse_s = time.perf_counter() - t0
     cfg = Config()
     t0 = time.perf_counter()
     poses = poses_from_motions([train], cfg)
@@ -85,6 +91,9 @@ def bench_build_db(train: Path, out_dir: Path) -> dict[str, Any]:
         "peak_rss_note": "max RSS over the benchmark's child processes (the build-db runs)",
         "command_output": run.stdout.strip(),
         "read_and_fit_s": read_fit,
+        "parse_only_s": parse_s,
+        "parse_only_frames": n_parsed,
+        "parse_only_target_s": 5.0,
         "threshold_sweep": sweep,
         "target_wall_s": 30.0,
         "target_met": bool(wall < 30.0),

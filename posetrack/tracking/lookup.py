@@ -277,32 +277,8 @@ def lookup(
     prev_extrema_w: NDArray[np.floating] | None,
     model: Skeleton,
 ) -> LookupResult | None:
-    """Find the database pose for a frame (module docstring).
-
-    Parameters
-    ----------
-    index : LookupIndex
-    extrema_w : (5, 3) float
-        The first five geodesic extrema of the frame, tracker frame W.
-    centroid_w : (3,) float
-        Centroid of the frame's point cloud, W.
-    heading_rad : float
-        Estimated viewing heading (0 = facing the camera).
-    params : LookupParams
-    prev_theta_w : (N_DOF,) float or None
-        The previous final pose; ``None`` in the first frame (eq. 2 alone then).
-    prev_effectors_w : (5, 3) float or None
-        Its end-effector vertices, W.
-    prev_extrema_w : (5, 3) float or None
-        The previous frame's five extrema (for the jump test).
-    model : Skeleton
-        The tracker's body model (for the pose distance of eq. 3).
-
-    Returns
-    -------
-    LookupResult or None
-        None when there are fewer than five extrema.
-    """
+    """Find the database pose for a frame (module docstring): the best of
+    :func:`lookup_candidates` (same parameters), or None with fewer than five extrema."""
     found = lookup_candidates(
         index,
         extrema_w,

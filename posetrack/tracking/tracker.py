@@ -381,9 +381,10 @@ class Tracker:
     # --- the parts of a frame ---------------------------------------------------------
 
     def _remember(self, final: FloatArray, extrema5_w: FloatArray) -> None:
-        joints, _ = self.corr_model.kinematics(final)
-        self.prev2_joints = self.prev_joints if self.prev_tracked else None
-        self.prev_joints = joints
+        if self.params.temporal_weight > 0.0:  # the joints feed only the temporal term
+            joints, _ = self.corr_model.kinematics(final)
+            self.prev2_joints = self.prev_joints if self.prev_tracked else None
+            self.prev_joints = joints
         self.prev_theta = final
         self.prev_extrema = extrema5_w.copy()
         self.prev_tracked = True
@@ -406,18 +407,7 @@ class Tracker:
         self, scene: _Scene, heading: float, clock: _StageClock
     ) -> FloatArray | None:
         """θ^DB_t: one lookup under eq. 1's permutations, refined (§3.3)."""
-        assert self.prev_theta is not None
-        found = lookup_candidates(
-            self.index,
-            scene.extrema_w[:5],
-            scene.centroid_w,
-            heading,
-            self.params.lookup,
-            prev_theta_w=self.prev_theta,
-            prev_effectors_w=self.ee_model.skin(self.prev_theta),
-            prev_extrema_w=self.prev_extrema,
-            model=self.skeleton,
-        )
+        found = self._lookup(scene, heading, previous=True, n=1)
         clock.lap("lookup")
         if not found:
             return None
@@ -448,36 +438,31 @@ class Tracker:
             headings += [wrap_angle(h + math.pi) for h in headings]
         out: list[LookupResult] = []
         for h in headings:
-            out.extend(
-                lookup_candidates(
-                    self.index,
-                    scene.extrema_w[:5],
-                    scene.centroid_w,
-                    h,
-                    prm.lookup,
-                    prev_theta_w=None,
-                    prev_effectors_w=None,
-                    prev_extrema_w=None,
-                    model=self.skeleton,
-                    n_candidates=prm.restart_candidates,
-                )
-            )
+            out.extend(self._lookup(scene, h, previous=False, n=prm.restart_candidates))
         if with_previous and self.prev_theta is not None:
             seen = {c.index for c in out}
-            prev = lookup_candidates(
-                self.index,
-                scene.extrema_w[:5],
-                scene.centroid_w,
-                heading,
-                prm.lookup,
-                prev_theta_w=self.prev_theta,
-                prev_effectors_w=self.ee_model.skin(self.prev_theta),
-                prev_extrema_w=self.prev_extrema,
-                model=self.skeleton,
-                n_candidates=prm.restart_candidates,
-            )
+            prev = self._lookup(scene, heading, previous=True, n=prm.restart_candidates)
             out.extend(c for c in prev if c.index not in seen)
         return out
+
+    def _lookup(
+        self, scene: _Scene, heading: float, *, previous: bool, n: int
+    ) -> list[LookupResult]:
+        """The ``n`` best database poses: eq. 3 with the previous pose, or (not
+        ``previous``) the first-frame lookup with the neutral prior."""
+        prev = self.prev_theta if previous else None
+        return lookup_candidates(
+            self.index,
+            scene.extrema_w[:5],
+            scene.centroid_w,
+            heading,
+            self.params.lookup,
+            prev_theta_w=prev,
+            prev_effectors_w=None if prev is None else self.ee_model.skin(prev),
+            prev_extrema_w=None if prev is None else self.prev_extrema,
+            model=self.skeleton,
+            n_candidates=n,
+        )
 
     def _best_candidate(
         self,

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import csv
 import dataclasses
-import time
 from pathlib import Path
 
 import numpy as np
@@ -153,15 +152,11 @@ def test_positions_plausible(loaded: dict[str, SourceMotion]) -> None:
             assert np.median(s.joints_m[:, J["head"], 1] - s.joints_m[:, J["pelvis"], 1]) > 0.3, rel
 
 
-def test_parse_speed_train(cmu_dir: Path) -> None:
-    """All of train/ (13 AMC, 14,532 frames, 11.5 MB) reads in a few seconds."""
+def test_reading_train_gives_every_frame(cmu_dir: Path) -> None:
+    """All of train/: 13 AMC, 14,532 frames (its speed is measured by benchmarks/run.py)."""
     amcs = sorted((cmu_dir / "train").rglob("*.amc"))
     assert len(amcs) == 13
-    t0 = time.perf_counter()
-    total = sum(read_source(p).n_frames for p in amcs)
-    dt = time.perf_counter() - t0
-    assert total == 14532
-    assert dt < 5.0, f"reading train/ took {dt:.2f} s"
+    assert sum(read_source(p).n_frames for p in amcs) == 14532
 
 
 # --------------------------------------------------------------------------- cross-format
