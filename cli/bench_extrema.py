@@ -10,7 +10,7 @@ import click
 from posetrack_cli.options import command_line, config_option, load_cli_config
 
 from posetrack.evaluation.report import bench_extrema as run_bench
-from posetrack.io.atomic import write_text_atomic
+from posetrack.io.atomic import check_output_path, write_text_atomic
 
 
 @click.command("bench-extrema")
@@ -47,6 +47,7 @@ def bench_extrema(
     config_path: Path | None,
 ) -> None:
     """Measure the incremental and the restart Dijkstra per extremum on SEQUENCE frames."""
+    check_output_path(out_path)
     cfg = load_cli_config(config_path)
     params = cfg.tracker_params
     if resolution is not None:

@@ -15,6 +15,7 @@ from posetrack.database.build import build_database
 from posetrack.database.coverage import motion_coverage
 from posetrack.database.sampling import min_pairwise_distance
 from posetrack.database.store import read_database, write_database
+from posetrack.io.atomic import check_output_path
 
 
 @click.command("build-db")
@@ -58,6 +59,7 @@ def build_db(
     left-right mirror images (unless --no-mirror), selected greedily so that no two are
     closer than the threshold, and their end-effector features stored.
     """
+    check_output_path(out_path)  # before the minutes of work, not after
     cfg = load_cli_config(config_path)
     db_params = cfg.database
     if threshold_m is not None:

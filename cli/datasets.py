@@ -9,6 +9,7 @@ from posetrack_cli.options import quiet_option
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.datasets_fetch import CMU_BASE_URL, fetch_cmu
+from posetrack.io.atomic import check_output_path
 
 
 @click.group("datasets")
@@ -75,6 +76,7 @@ def fetch(
     Each file is checked by parsing it before it gets its final name; files already
     present and valid are skipped.
     """
+    check_output_path(to, folder=True)
     wanted = [s for arg in subjects for s in arg.split(",") if s.strip()] or None
     with ClickProgress(enabled=not quiet) as bar:
         rep = fetch_cmu(

@@ -10,6 +10,7 @@ from posetrack_cli.options import command_line, quiet_option
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.camera import DepthKind
+from posetrack.io.atomic import check_output_path
 from posetrack.io.depth_import import ImportParams, import_depth_folder
 
 _DEFAULTS = ImportParams()
@@ -94,6 +95,7 @@ def import_depth(
     RealSense or OpenNI dump).  The result is a sequence file for the tracker; with
     --markers it carries ground-truth markers for the evaluation.
     """
+    check_output_path(out_path)
     params = ImportParams(
         pattern=pattern,
         fps=fps,

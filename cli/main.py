@@ -1,72 +1,131 @@
-"""Entry point: the ``posetrack`` command group and its error handling."""
+"""Entry point: the ``posetrack`` command group, its error handling and exit codes.
+
+Exit codes: 0 success; 1 a regression (``compare``); 2 bad input, including an output
+path that cannot be written (one line naming the file and the reason); 130 interrupted
+(Ctrl-C; one line saying what was written, :mod:`posetrack_cli.interrupt`).
+"""
 
 from __future__ import annotations
 
+import contextlib
+import errno
+import importlib
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import click
+from posetrack_cli import interrupt
 
 from posetrack import __version__
 from posetrack.errors import PosetrackError
+from posetrack.io.atomic import blocking_file
+
+#: Subcommand name → (module of posetrack_cli, attribute).  Modules are imported when a
+#: command is used (or listed by --help), after the SIGINT handler is in place.
+_COMMANDS: dict[str, tuple[str, str]] = {
+    "build-db": ("build_db", "build_db"),
+    "db-info": ("build_db", "db_info"),
+    "make-motions": ("make_motions", "make_motions"),
+    "model": ("model", "model"),
+    "import": ("import_cmd", "import_depth"),
+    "synth": ("synth", "synth"),
+    "track": ("track", "track"),
+    "compare": ("compare", "compare"),
+    "datasets": ("datasets", "datasets"),
+    "render": ("render", "render"),
+    "evaluate": ("evaluate", "evaluate"),
+    "bench-extrema": ("bench_extrema", "bench_extrema"),
+}
+
+EXIT_BAD_INPUT = 2
+
+
+def describe_os_error(exc: OSError) -> str:
+    """One line for an :class:`OSError` that reached the command line: file and reason.
+
+    Parameters
+    ----------
+    exc : OSError
+
+    Returns
+    -------
+    str
+        ``"<file>: <reason>"``, where the reason names a folder component that is a
+        regular file when that is the cause.
+    """
+    name = exc.filename
+    if name is None:
+        return str(exc)
+    blocker = blocking_file(str(name))
+    if blocker is not None and exc.errno in (errno.ENOTDIR, errno.EEXIST, errno.ENOENT):
+        return f"{name}: {blocker} is a file, not a folder"
+    if exc.errno == errno.EEXIST:
+        return f"{name}: exists and is not a folder"
+    reason = (exc.strerror or type(exc).__name__).rstrip(".")
+    return f"{name}: {reason[:1].lower()}{reason[1:]}"
+
+
+@contextlib.contextmanager
+def _exit_codes(ctx: click.Context) -> Iterator[None]:
+    """Turn an interrupt, a PosetrackError or an OSError into one line and an exit code."""
+    try:
+        yield
+    except BaseException as exc:
+        guard = interrupt.current()
+        if isinstance(exc, KeyboardInterrupt) or (guard is not None and guard.requested):
+            if sys.stderr.isatty():
+                click.echo(err=True)  # after the terminal's "^C"
+            click.echo(interrupt.summary(), err=True)
+            ctx.exit(interrupt.EXIT_INTERRUPTED)
+        if isinstance(exc, PosetrackError):
+            click.echo(f"posetrack: error: {exc}", err=True)
+            ctx.exit(EXIT_BAD_INPUT)
+        if isinstance(exc, OSError) and exc.errno != errno.EPIPE:
+            click.echo(f"posetrack: error: {describe_os_error(exc)}", err=True)
+            ctx.exit(EXIT_BAD_INPUT)
+        raise
 
 
 class PosetrackGroup(click.Group):
-    """A group that turns every :class:`PosetrackError` into one line and exit code 2.
+    """The ``posetrack`` group: exit codes, Ctrl-C, raw arguments, lazy subcommands.
 
-    It also keeps the raw arguments, so that outputs can record their command line.
+    Every :class:`PosetrackError` (and an :class:`OSError` that escaped the library)
+    becomes one line and exit code 2; Ctrl-C stops the command cleanly with exit code
+    130 (:class:`~posetrack_cli.interrupt.InterruptGuard`).  The raw arguments are kept,
+    so that outputs can record their command line.
     """
+
+    def main(self, *args: Any, **kwargs: Any) -> Any:
+        with interrupt.InterruptGuard():
+            return super().main(*args, **kwargs)
 
     def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
         ctx.meta["posetrack.argv"] = list(args)
-        return super().parse_args(ctx, args)
+        with _exit_codes(ctx):
+            return super().parse_args(ctx, args)
 
     def invoke(self, ctx: click.Context) -> Any:
-        try:
-            return super().invoke(ctx)
-        except PosetrackError as exc:
-            click.echo(f"posetrack: error: {exc}", err=True)
-            ctx.exit(2)
+        with _exit_codes(ctx):
+            rv = super().invoke(ctx)
+            interrupt.checkpoint()  # Ctrl-C that came too late to stop the command
+            return rv
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return sorted({*self.commands, *_COMMANDS})
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name not in self.commands and cmd_name in _COMMANDS:
+            module, attr = _COMMANDS[cmd_name]
+            cmd = getattr(importlib.import_module(f"posetrack_cli.{module}"), attr)
+            self.add_command(cmd, cmd_name)
+        return super().get_command(ctx, cmd_name)
 
 
 @click.group(cls=PosetrackGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="posetrack")
 def cli() -> None:
     """Track full-body pose from a depth-camera stream, and evaluate the tracking."""
-
-
-def _register() -> None:
-    # one module per subcommand; imported here so that `posetrack --help` lists them all
-    from posetrack_cli import (
-        bench_extrema,
-        build_db,
-        compare,
-        datasets,
-        evaluate,
-        import_cmd,
-        make_motions,
-        model,
-        render,
-        synth,
-        track,
-    )
-
-    cli.add_command(build_db.build_db)
-    cli.add_command(build_db.db_info)
-    cli.add_command(make_motions.make_motions)
-    cli.add_command(model.model)
-    cli.add_command(import_cmd.import_depth)
-    cli.add_command(synth.synth)
-    cli.add_command(track.track)
-    cli.add_command(compare.compare)
-    cli.add_command(datasets.datasets)
-    cli.add_command(render.render)
-    cli.add_command(evaluate.evaluate)
-    cli.add_command(bench_extrema.bench_extrema)
-
-
-_register()
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from posetrack.io.atomic import check_output_path
 from posetrack.mocap.procedural import PROCEDURAL_MOTIONS, ProceduralParams, write_procedural_set
 
 
@@ -35,6 +36,7 @@ def make_motions(
     They are the built-in default when no motion capture is at hand: smooth joint-angle
     curves on the default body, far less varied than real recordings.
     """
+    check_output_path(out_dir, folder=True)
     files = write_procedural_set(
         out_dir, ProceduralParams(fps=fps, seconds=seconds, seed=seed), names=names or None
     )

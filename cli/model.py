@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from pathlib import Path
 
 import click
@@ -11,6 +13,7 @@ from posetrack.body.mesh import build_mesh
 from posetrack.body.preview import render_preview
 from posetrack.body.skeleton import N_DOF, BodyShape, default_skeleton, forward_kinematics
 from posetrack.body.skinning import skin
+from posetrack.io.atomic import check_output_path, ensure_folder, output_error
 from posetrack.io.obj import write_obj
 
 __all__ = ["model"]
@@ -57,6 +60,16 @@ def _motion_pose(path: Path, frame: int | None) -> tuple[np.ndarray, int]:
         )
     theta = np.asarray(motion.theta[int(hits[0])], dtype=np.float64)
     return theta, frame
+
+
+@contextlib.contextmanager
+def _writing(path: Path) -> Iterator[None]:
+    """Create ``path``'s folder; an OSError writing it becomes one line naming ``path``."""
+    ensure_folder(path.parent)
+    try:
+        yield
+    except OSError as exc:
+        raise output_error(path, exc) from None
 
 
 def _shape_options(f: click.decorators.FC) -> click.decorators.FC:
@@ -112,6 +125,9 @@ def model(
     """
     if frame is not None and motion_path is None:
         raise click.UsageError("--frame needs --motion")
+    for path in (out_path, png_path):
+        if path is not None:
+            check_output_path(path)
     shape = _shape(
         {
             "height_scale": height_scale,
@@ -131,16 +147,18 @@ def model(
         what = f"frame {frame} of {motion_path}"
     vertices = skin(theta, skeleton, mesh)
     joints, _ = forward_kinematics(theta, skeleton)
-    write_obj(
-        out_path,
-        vertices,
-        mesh.faces,
-        comment=f"posetrack body model, {what}, {shape}\nunits: metres, Y up",
-    )
+    with _writing(out_path):
+        write_obj(
+            out_path,
+            vertices,
+            mesh.faces,
+            comment=f"posetrack body model, {what}, {shape}\nunits: metres, Y up",
+        )
     written = f"wrote {out_path} ({mesh.n_vertices} vertices, {mesh.n_faces} faces; {what})"
     if png_path is not None:
-        render_preview(
-            vertices, mesh.faces, png_path, joints=joints, title=f"posetrack model: {what}"
-        )
+        with _writing(png_path):
+            render_preview(
+                vertices, mesh.faces, png_path, joints=joints, title=f"posetrack model: {what}"
+            )
         written += f" and {png_path}"
     click.echo(written)

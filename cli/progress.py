@@ -1,4 +1,9 @@
-"""A progress reporter for library callbacks, drawn with click on standard error."""
+"""A progress reporter for library callbacks, drawn with click on standard error.
+
+It is also where a command notices Ctrl-C: every call is a safe point at which
+:func:`posetrack_cli.interrupt.checkpoint` may raise
+:class:`~posetrack.errors.Interrupted` into the library.
+"""
 
 from __future__ import annotations
 
@@ -6,13 +11,15 @@ import sys
 from types import TracebackType
 
 import click
+from posetrack_cli import interrupt
 
 
 class ClickProgress:
     """Adapter from the library's ``progress(stage, done, total)`` callback to click bars.
 
     A new bar starts whenever the stage label changes.  Bars go to standard error, so
-    that standard output stays machine-readable.
+    that standard output stays machine-readable.  Each call, with bars or without, is a
+    safe point to stop at after Ctrl-C (:mod:`posetrack_cli.interrupt`).
     """
 
     def __init__(self, enabled: bool = True) -> None:
@@ -22,6 +29,7 @@ class ClickProgress:
         self._done = 0
 
     def __call__(self, stage: str, done: int, total: int) -> None:
+        interrupt.checkpoint()
         if not self.enabled:
             return
         if stage != self._stage:

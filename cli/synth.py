@@ -6,6 +6,7 @@ import dataclasses
 from pathlib import Path
 
 import click
+from posetrack_cli import interrupt
 from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
 from posetrack_cli.progress import ClickProgress
 
@@ -85,6 +86,7 @@ def synth(
     else:
         cam = read_intrinsics(intrinsics) if intrinsics is not None else camera_profile(camera)
         jobs = jobs_for_motions(motions, cam, params)
+    interrupt.expect_outputs(len(jobs), "sequences", out_dir)
     with ClickProgress(enabled=not quiet) as bar:
         files = render_jobs(
             jobs,
@@ -94,5 +96,6 @@ def synth(
             command=command_line(),
             progress=bar,
             suite=suite,
+            on_written=interrupt.output_written,
         )
     click.echo(f"wrote {len(files)} sequences to {out_dir} (manifest: {out_dir / 'suite.json'})")

@@ -13,7 +13,9 @@ __all__ = [
     "ConfigError",
     "DatabaseError",
     "InputFileError",
+    "Interrupted",
     "MocapFormatError",
+    "OutputError",
     "PosetrackError",
     "SequenceError",
     "SkeletonMapError",
@@ -77,3 +79,31 @@ class SequenceError(InputFileError):
 
 class ConfigError(PosetrackError):
     """A configuration file or value is invalid (unknown key, wrong type, out of range)."""
+
+
+class OutputError(PosetrackError):
+    """An output file or folder cannot be written where the user asked for it.
+
+    Parameters
+    ----------
+    path : str or Path
+        The output that cannot be written.
+    reason : str
+        Why, e.g. ``"results is a file, not a folder"`` or ``"permission denied in /data"``.
+    """
+
+    def __init__(self, path: str | Path, reason: str) -> None:
+        self.path = str(path)
+        self.reason = reason
+        super().__init__(f"{self.path}: cannot write: {reason}")
+
+
+class Interrupted(KeyboardInterrupt):
+    """The user asked the running command to stop (Ctrl-C).
+
+    Raised by a progress callback (:mod:`posetrack.progress`) at a point where stopping
+    is safe.  It derives from :class:`KeyboardInterrupt`, not from
+    :class:`PosetrackError`: ``except Exception`` does not catch it, and library code
+    lets it pass after removing its partial output (temporary files are removed by
+    :func:`posetrack.io.atomic.atomic_path`).
+    """

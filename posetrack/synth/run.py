@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -12,7 +12,7 @@ from typing import Any
 from posetrack.camera import Camera, camera_profile
 from posetrack.config import params_from_mapping
 from posetrack.errors import ConfigError
-from posetrack.io.atomic import write_text_atomic
+from posetrack.io.atomic import output_folder, write_text_atomic
 from posetrack.io.sequence import Sequence, write_sequence
 from posetrack.mocap.load import find_motion_files, load_motion
 from posetrack.mocap.motion import Motion
@@ -181,50 +181,80 @@ def render_jobs(
     command: str | None = None,
     progress: Progress | None = None,
     suite: str | None = None,
+    on_written: Callable[[Path], None] | None = None,
 ) -> list[Path]:
     """Render every job to ``out_dir/<name>.h5`` and write ``out_dir/suite.json``.
+
+    ``out_dir`` (and its missing parents) is created; if rendering fails or is
+    interrupted before the first sequence is written, the folders created here are
+    removed again, so that a failed run leaves nothing behind.  Sequence files written
+    before a failure stay (each is complete); ``suite.json`` is written last, only when
+    every job is done.
+
+    Parameters
+    ----------
+    jobs : list of SynthJob
+    out_dir : str or Path
+    scene : SceneParams
+    sensor_overrides : dict, optional
+        SensorParams fields set on every camera's sensor model.
+    command : str, optional
+        The command line, for the provenance records.
+    progress : Progress, optional
+        Stage ``"rendering <name>"`` per sequence, over frames; it may raise
+        :class:`~posetrack.errors.Interrupted` to stop.
+    suite : str, optional
+        The suite's name, for the manifest.
+    on_written : callable, optional
+        Called with the path of each sequence file once it is complete.
 
     Returns
     -------
     list of Path
         The sequence files, in job order.
+
+    Raises
+    ------
+    OutputError
+        When ``out_dir`` cannot be created or written.
     """
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    manifest: list[dict[str, Any]] = []
-    for job in jobs:
-        motion = _load(job.motion)
-        sensor = sensor_for(job.camera, sensor_overrides)
-        inputs = [] if job.motion.startswith("procedural:") else [motion.source.path]
-        if motion.source.skeleton_path is not None:
-            inputs.append(motion.source.skeleton_path)
-        config = {
-            "synth": dataclasses.asdict(job.params),
-            "sensor": dataclasses.asdict(sensor),
-            "scene": dataclasses.asdict(scene),
-            "camera": dataclasses.asdict(job.camera),
+    with output_folder(out_dir) as out:
+        written = []
+        manifest: list[dict[str, Any]] = []
+        for job in jobs:
+            motion = _load(job.motion)
+            sensor = sensor_for(job.camera, sensor_overrides)
+            inputs = [] if job.motion.startswith("procedural:") else [motion.source.path]
+            if motion.source.skeleton_path is not None:
+                inputs.append(motion.source.skeleton_path)
+            config = {
+                "synth": dataclasses.asdict(job.params),
+                "sensor": dataclasses.asdict(sensor),
+                "scene": dataclasses.asdict(scene),
+                "camera": dataclasses.asdict(job.camera),
+            }
+            prov = make_provenance(command=command, config=config, inputs=inputs)
+            seq = synthesize(
+                motion,
+                job.camera,
+                job.params,
+                sensor,
+                scene,
+                name=job.name,
+                progress=progress,
+                provenance=prov,
+            )
+            path = out / f"{job.name}.h5"
+            write_sequence(seq, path)
+            written.append(path)
+            if on_written is not None:
+                on_written(path)
+            manifest.append(manifest_entry(job, seq, motion, path.name))
+        doc = {
+            "kind": "posetrack-synth-manifest",
+            "suite": suite,
+            "command": command,
+            "sequences": manifest,
         }
-        prov = make_provenance(command=command, config=config, inputs=inputs)
-        seq = synthesize(
-            motion,
-            job.camera,
-            job.params,
-            sensor,
-            scene,
-            name=job.name,
-            progress=progress,
-            provenance=prov,
-        )
-        path = out / f"{job.name}.h5"
-        write_sequence(seq, path)
-        written.append(path)
-        manifest.append(manifest_entry(job, seq, motion, path.name))
-    doc = {
-        "kind": "posetrack-synth-manifest",
-        "suite": suite,
-        "command": command,
-        "sequences": manifest,
-    }
-    write_text_atomic(out / "suite.json", json.dumps(doc, indent=1) + "\n")
-    return written
+        write_text_atomic(out / "suite.json", json.dumps(doc, indent=1) + "\n")
+        return written
