@@ -27,8 +27,19 @@ from posetrack.errors import ConfigError
 FloatArray = NDArray[np.float64]
 DepthKind = Literal["radial", "z"]
 
+#: Largest image width or height, pixels.
+MAX_IMAGE_SIDE = 100_000
+#: Focal lengths (pixels) a camera may have, as multiples of its image width (``fx``) or
+#: height (``fy``): from a field of view of about 179.9° to about 0.006°.
+FOCAL_RANGE = (1e-3, 1e4)
+#: Frame rates a camera may have, frames per second.
+FPS_RANGE = (1e-3, 1e5)
+
 __all__ = [
     "CAMERA_PROFILES",
+    "FOCAL_RANGE",
+    "FPS_RANGE",
+    "MAX_IMAGE_SIDE",
     "Camera",
     "DepthKind",
     "back_project",
@@ -58,6 +69,14 @@ class Camera:
         What a depth value means (module docstring).
     name : str
         Profile name, or ``"custom"``.
+
+    Raises
+    ------
+    ConfigError
+        A size below 1 or above :data:`MAX_IMAGE_SIDE`; a value that is not finite; a
+        focal length outside :data:`FOCAL_RANGE` times the image size (a field of view
+        of about 0.006° to 179.9°); a principal point more than one image size outside
+        the image; a frame rate outside :data:`FPS_RANGE`; an unknown depth kind.
     """
 
     width: int
@@ -73,6 +92,10 @@ class Camera:
     def __post_init__(self) -> None:
         if self.width < 1 or self.height < 1:
             raise ConfigError(f"camera size {self.width}x{self.height} is not positive")
+        if self.width > MAX_IMAGE_SIDE or self.height > MAX_IMAGE_SIDE:
+            raise ConfigError(
+                f"camera size {self.width}x{self.height} is larger than {MAX_IMAGE_SIDE} pixels"
+            )
         if not (self.fx > 0 and self.fy > 0):
             raise ConfigError(f"camera focal lengths must be > 0, got {self.fx}, {self.fy}")
         if not self.fps > 0:
@@ -82,6 +105,25 @@ class Camera:
         for name in ("fx", "fy", "cx", "cy", "fps"):
             if not math.isfinite(getattr(self, name)):
                 raise ConfigError(f"camera {name} must be finite")
+        lo, hi = FOCAL_RANGE
+        for name, size in (("fx", self.width), ("fy", self.height)):
+            f = getattr(self, name)
+            if not lo * size <= f <= hi * size:
+                raise ConfigError(
+                    f"camera {name} = {f:g} px is outside [{lo:g}, {hi:g}] times the image "
+                    f"size ({size} px)"
+                )
+        for name, size in (("cx", self.width), ("cy", self.height)):
+            c = getattr(self, name)
+            if not -size <= c <= 2 * size:
+                raise ConfigError(
+                    f"camera {name} = {c:g} px is more than the image size ({size} px) "
+                    "outside the image"
+                )
+        if not FPS_RANGE[0] <= self.fps <= FPS_RANGE[1]:
+            raise ConfigError(
+                f"camera fps = {self.fps:g} is outside [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}]"
+            )
 
     @property
     def shape(self) -> tuple[int, int]:

@@ -42,7 +42,12 @@ from PIL import Image
 
 from posetrack.camera import Camera, DepthKind
 from posetrack.errors import ConfigError, InputFileError
-from posetrack.io.sequence import Sequence, SequenceWriter
+from posetrack.io.sequence import (
+    Sequence,
+    SequenceWriter,
+    body_mesh_vertex_count,
+    name_problem,
+)
 from posetrack.progress import Progress, report
 from posetrack.provenance import make_provenance
 
@@ -64,7 +69,10 @@ UInt16Array = NDArray[np.uint16]
 
 #: PNG units per metre (the frames hold millimetres).
 UNITS_PER_METRE = 1000.0
+#: Largest marker coordinate a marker CSV may give, metres (no depth camera sees farther).
+MAX_MARKER_M = 1000.0
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_IHDR_END = 29  # signature (8), IHDR length and type (8), IHDR data (13)
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the IEND chunk: length, type, CRC
 _COLOUR_TYPES = {0: "grayscale", 2: "RGB", 3: "palette", 4: "grayscale+alpha", 6: "RGBA"}
 _NUMBER = re.compile(r"\d+")
@@ -113,8 +121,8 @@ class ImportParams:
             raise ConfigError(f"fps must be > 0, got {self.fps}")
         if self.depth_kind is not None and self.depth_kind not in ("radial", "z"):
             raise ConfigError(f"depth_kind must be 'radial' or 'z', got {self.depth_kind!r}")
-        if self.name is not None and not self.name:
-            raise ConfigError("name must not be empty")
+        if self.name is not None and name_problem(self.name) is not None:
+            raise ConfigError(f"name {name_problem(self.name)}")
 
 
 @dataclass(frozen=True)
@@ -160,7 +168,7 @@ def png_header(path: str | Path) -> tuple[int, int, int, str]:
     """
     try:
         with open(path, "rb") as fh:
-            head = fh.read(26)
+            head = fh.read(_IHDR_END)
     except OSError as exc:
         raise DepthImportError(path, f"cannot read the file ({exc.strerror})") from exc
     return _parse_png_header(path, head)
@@ -169,7 +177,18 @@ def png_header(path: str | Path) -> tuple[int, int, int, str]:
 def _parse_png_header(path: str | Path, head: bytes) -> tuple[int, int, int, str]:
     if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
         raise DepthImportError(path, "not a PNG file")
+    if len(head) < _IHDR_END or head[8:12] != b"\x00\x00\x00\x0d":
+        raise DepthImportError(path, "unreadable PNG (damaged IHDR chunk)")
     width, height = struct.unpack(">II", head[16:24])
+    compression, filtering, interlace = head[26], head[27], head[28]
+    if width < 1 or height < 1:
+        raise DepthImportError(path, f"unreadable PNG (its header says {width}x{height} pixels)")
+    if compression != 0 or filtering != 0 or interlace not in (0, 1):
+        raise DepthImportError(
+            path,
+            f"unreadable PNG (unknown compression {compression}, filter {filtering} or "
+            f"interlace {interlace} method in its header)",
+        )
     return int(width), int(height), head[24], _COLOUR_TYPES.get(head[25], f"type-{head[25]}")
 
 
@@ -184,7 +203,7 @@ def _require_16bit_gray(path: str | Path, header: tuple[int, int, int, str]) -> 
 
 
 def _decode_png(path: str | Path, data: bytes) -> UInt16Array:
-    header = _parse_png_header(path, data[:26])
+    header = _parse_png_header(path, data[:_IHDR_END])
     _require_16bit_gray(path, header)
     if not data.endswith(_PNG_END):
         # Pillow decodes a PNG whose end is cut off silently when its image data is whole
@@ -297,15 +316,27 @@ def read_intrinsics(
     Raises
     ------
     DepthImportError
-        Not JSON, a missing, unknown, duplicated or ill-typed key, or invalid values.
+        Not UTF-8, not JSON (naming the line), a missing, unknown, duplicated or
+        ill-typed key, or invalid values (see :class:`~posetrack.camera.Camera` for the
+        ranges).
     """
     p = Path(path)
     try:
-        doc = json.loads(p.read_text(encoding="utf-8"))
+        text = p.read_bytes().decode("utf-8-sig")
     except OSError as exc:
         raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise DepthImportError(p, f"not valid JSON ({exc})") from exc
+    except UnicodeDecodeError as exc:
+        raise DepthImportError(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    try:
+        doc = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+    except json.JSONDecodeError as exc:
+        raise DepthImportError(
+            p, f"not valid JSON ({exc.msg} at column {exc.colno})", line=exc.lineno
+        ) from exc
+    except _DuplicateKeyError as exc:
+        raise DepthImportError(p, f"key '{exc.key}' is given twice") from exc
+    except RecursionError as exc:
+        raise DepthImportError(p, "not valid JSON (nested too deeply)") from exc
     if not isinstance(doc, dict):
         raise DepthImportError(p, "intrinsics must be a JSON object")
     items: list[tuple[str, Any]] = []
@@ -334,14 +365,16 @@ def read_intrinsics(
         if key not in vals:
             continue
         v = vals[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise DepthImportError(p, f"'{key}' must be a finite number, got {v!r}")
+        if isinstance(v, bool) or not isinstance(v, int | float) or not _finite(v):
+            raise DepthImportError(p, f"'{key}' must be a finite number, got {_short(v)}")
         if key in ("width", "height") and v != int(v):
             raise DepthImportError(p, f"'{key}' must be an integer, got {v!r}")
     kind = depth_kind if depth_kind is not None else vals.get("depth_kind", "z")
+    if not isinstance(kind, str):
+        raise DepthImportError(p, f'\'depth_kind\' must be "z" or "radial", got {_short(kind)}')
     name = vals.get("camera_name", "custom")
     if not isinstance(name, str):
-        raise DepthImportError(p, f"'camera_name' must be a string, got {name!r}")
+        raise DepthImportError(p, f"'camera_name' must be a string, got {_short(name)}")
     try:
         return Camera(
             width=int(vals["width"]),
@@ -356,6 +389,34 @@ def read_intrinsics(
         )
     except ConfigError as exc:
         raise DepthImportError(p, str(exc)) from exc
+
+
+class _DuplicateKeyError(ValueError):
+    def __init__(self, key: str) -> None:
+        super().__init__(key)
+        self.key = key
+
+
+def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``json.loads`` hook: a key given twice in one object is an error (JSON keeps the last)."""
+    out: dict[str, Any] = {}
+    for key, value in pairs:
+        if key in out:
+            raise _DuplicateKeyError(key)
+        out[key] = value
+    return out
+
+
+def _finite(v: float) -> bool:
+    try:
+        return math.isfinite(v)
+    except OverflowError:  # an integer beyond the float range
+        return False
+
+
+def _short(v: Any) -> str:
+    text = repr(v)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 # --------------------------------------------------------------------------- markers
@@ -385,9 +446,11 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
     Raises
     ------
     DepthImportError
-        An unreadable file, a bad header, or a bad line (located by line number): a
-        wrong number of fields, a value that does not parse, an unknown frame, a repeated
-        (frame, marker) or a vertex that disagrees with an earlier row.
+        An unreadable file (or not UTF-8), a bad header, or a bad line (located by line
+        number): a wrong number of fields, a value that does not parse, a coordinate
+        beyond :data:`MAX_MARKER_M`, a visible marker without finite coordinates, an
+        unknown frame, a repeated (frame, marker), a vertex that is not -1 or a vertex
+        of the body mesh, or one that disagrees with an earlier row.
     """
     p = Path(path)
     try:
@@ -397,13 +460,14 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
     except UnicodeDecodeError as exc:
         raise DepthImportError(p, f"not UTF-8 text ({exc.reason})") from exc
     row_of_frame = {int(n): k for k, n in enumerate(frame_numbers)}
+    n_vertices = body_mesh_vertex_count()
     columns: dict[str, int] | None = None
     names: list[str] = []
     index: dict[str, int] = {}
     vertex: list[int] = []
     rows: list[tuple[int, int, tuple[float, float, float], bool]] = []
     seen: dict[tuple[int, int], int] = {}
-    for line_no, fields in _csv_lines(text):
+    for line_no, fields in _csv_lines(p, text):
         if columns is None:
             columns = _csv_header(p, line_no, fields)
             continue
@@ -425,6 +489,12 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
         vtx = _csv_int(p, line_no, "vertex", get.get("vertex", "-1"))
         if vtx < -1:
             raise DepthImportError(p, f"vertex {vtx} is below -1", line=line_no)
+        if vtx >= n_vertices:
+            raise DepthImportError(
+                p,
+                f"vertex {vtx} is not a vertex of posetrack's body mesh (0 to {n_vertices - 1})",
+                line=line_no,
+            )
         if marker not in index:
             index[marker] = len(names)
             names.append(marker)
@@ -456,12 +526,17 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
     return MarkerTrack(tuple(names), pos, vis, np.asarray(vertex, dtype=np.int64))
 
 
-def _csv_lines(text: str) -> list[tuple[int, list[str]]]:
+def _csv_lines(path: Path, text: str) -> list[tuple[int, list[str]]]:
     out: list[tuple[int, list[str]]] = []
-    for line_no, line in enumerate(text.splitlines(), start=1):
+    # lines end at "\n" only (as editors count them), with an optional "\r" before it
+    for line_no, raw in enumerate(text.split("\n"), start=1):
+        line = raw.removesuffix("\r")
         if not line.strip() or line.lstrip().startswith("#"):
             continue
-        out.append((line_no, next(csv.reader([line]))))
+        try:
+            out.append((line_no, next(csv.reader([line]))))
+        except csv.Error as exc:
+            raise DepthImportError(path, f"not a CSV line ({exc})", line=line_no) from exc
     return out
 
 
@@ -482,8 +557,17 @@ def _csv_header(path: Path, line_no: int, fields: list[str]) -> dict[str, int]:
     return {c: i for i, c in enumerate(cols)}
 
 
+def _plain(text: str) -> bool:
+    # Python's int and float also read "1_0" (10) and non-ASCII digits; a CSV holds neither
+    return text.isascii() and "_" not in text
+
+
 def _csv_int(path: Path, line_no: int, col: str, text: str) -> int:
+    if len(text) > 18:  # more than int64 holds, and more than any frame or vertex needs
+        raise DepthImportError(path, f"{col} {_short(text)} has more than 18 digits", line=line_no)
     try:
+        if not _plain(text):
+            raise ValueError(text)
         return int(text)
     except ValueError:
         raise DepthImportError(path, f"{col} {text!r} is not an integer", line=line_no) from None
@@ -493,9 +577,18 @@ def _csv_float(path: Path, line_no: int, col: str, text: str, *, allow_empty: bo
     if allow_empty and text == "":
         return math.nan
     try:
-        return float(text)
+        if not _plain(text):
+            raise ValueError(text)
+        v = float(text)
     except ValueError:
-        raise DepthImportError(path, f"{col} {text!r} is not a number", line=line_no) from None
+        raise DepthImportError(
+            path, f"{col} {_short(text)} is not a number", line=line_no
+        ) from None
+    if math.isfinite(v) and abs(v) > MAX_MARKER_M:
+        raise DepthImportError(
+            path, f"{col} {text} is out of range (at most {MAX_MARKER_M:g} m)", line=line_no
+        )
+    return v
 
 
 def _csv_bool(path: Path, line_no: int, text: str) -> bool:

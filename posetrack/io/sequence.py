@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import json
 import math
 import re
@@ -44,12 +45,17 @@ from posetrack.provenance import provenance_json
 __all__ = [
     "CAMERA_FRAME",
     "KIND",
+    "MAX_ABS_VALUE",
     "SCHEMA_VERSION",
     "Origin",
     "Sequence",
     "SequenceReader",
     "SequenceWriter",
+    "body_mesh_vertex_count",
     "iter_depth",
+    "name_problem",
+    "one_line",
+    "open_failure",
     "read_sequence",
     "write_sequence",
 ]
@@ -84,6 +90,9 @@ _GT_FIELDS = (
     "camera_translation_m",
 )
 _ROTATION_TOL = 1e-6
+#: Largest magnitude of a depth, background, marker, joint or camera-translation value
+#: (metres) or of a θ value a sequence file may hold.
+MAX_ABS_VALUE = 1e3
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,8 +179,10 @@ class Sequence:
     def __post_init__(self) -> None:
         h, w = self.camera.shape
         put = object.__setattr__
-        if not isinstance(self.name, str) or not self.name:
-            raise ValueError("Sequence.name must be a non-empty string")
+        if not isinstance(self.name, str) or name_problem(self.name) is not None:
+            raise ValueError(
+                f"Sequence.name must be a non-empty string that is a file name, got {self.name!r}"
+            )
         if self.origin not in ("synthetic", "imported"):
             raise ValueError(
                 f"Sequence.origin must be 'synthetic' or 'imported', got {self.origin!r}"
@@ -278,6 +289,27 @@ class Sequence:
         return self.camera.fps
 
 
+@functools.cache
+def body_mesh_vertex_count() -> int:
+    """Number of vertices of posetrack's body mesh (the same for every body shape).
+
+    Markers (``marker_vertex``) and end effectors name vertices of this mesh.
+    """
+    from posetrack.body.mesh import build_mesh
+    from posetrack.body.skeleton import default_skeleton
+
+    return build_mesh(default_skeleton()).n_vertices
+
+
+def name_problem(name: str) -> str | None:
+    """Why ``name`` cannot name a sequence (it names the result files), or None."""
+    if not name:
+        return "is empty"
+    if name in (".", "..") or any(c in name for c in "/\\\0"):
+        return f"{name[:40]!r} is not a file name (a path separator, NUL, '.' or '..')"
+    return None
+
+
 def _coerce(
     name: str, value: ArrayLike | None, dtype: type[np.generic], shape: tuple[int | None, ...]
 ) -> NDArray[Any]:
@@ -301,8 +333,8 @@ def _check_sequence_values(seq: Sequence) -> None:
     bg = seq.background_m
     if not np.isfinite(bg).all():
         raise ValueError("background has NaN or inf")
-    if (bg < 0).any():
-        raise ValueError("background has a negative depth")
+    if (bg < 0).any() or (bg > MAX_ABS_VALUE).any():
+        raise ValueError(f"background has a negative depth or one beyond {MAX_ABS_VALUE:g} m")
     t = seq.frame_times_s
     if not np.isfinite(t).all() or (np.diff(t) <= 0).any():
         raise ValueError("frame_times_s must be finite and strictly increasing")
@@ -312,12 +344,20 @@ def _check_sequence_values(seq: Sequence) -> None:
             raise ValueError(
                 f"visible marker with NaN or inf in frame {int(np.argwhere(bad)[0][0])}"
             )
-    if seq.marker_vertex is not None and (seq.marker_vertex < -1).any():
-        raise ValueError("marker_vertex must be >= -1")
+    if seq.marker_vertex is not None and (
+        (seq.marker_vertex < -1).any() or (seq.marker_vertex >= body_mesh_vertex_count()).any()
+    ):
+        raise ValueError("marker_vertex must be -1 or a vertex of the body mesh")
     for name in ("joints_cam", "theta", "camera_rotation", "camera_translation_m"):
         arr = getattr(seq, name)
         if arr is not None and not np.isfinite(arr).all():
             raise ValueError(f"{name} has NaN or inf")
+        if arr is not None and (np.abs(arr) > MAX_ABS_VALUE).any():
+            raise ValueError(f"{name} has a value beyond {MAX_ABS_VALUE:g}")
+    if seq.markers_cam is not None:
+        finite = np.nan_to_num(seq.markers_cam, posinf=0.0, neginf=0.0)
+        if (np.abs(finite) > MAX_ABS_VALUE).any():
+            raise ValueError(f"markers_cam has a coordinate beyond {MAX_ABS_VALUE:g} m")
     if seq.camera_rotation is not None and not _is_rotation(seq.camera_rotation):
         raise ValueError("camera_rotation is not a rotation matrix")
 
@@ -337,6 +377,14 @@ def _check_depth_block(depth_m: Float32Array, start: int) -> tuple[str, int] | N
         k, v, u = _first_bad_frame(neg)
         value = float(depth_m[k, v, u])
         return f"depth has a negative value ({value:g} m) at pixel (u={u}, v={v})", start + k
+    far = depth_m > MAX_ABS_VALUE
+    if far.any():
+        k, v, u = _first_bad_frame(far)
+        value = float(depth_m[k, v, u])
+        return (
+            f"depth has a value beyond {MAX_ABS_VALUE:g} m ({value:g} m) at pixel (u={u}, v={v})",
+            start + k,
+        )
     return None
 
 
@@ -529,12 +577,14 @@ def write_sequence(seq: Sequence, path: str | Path) -> None:
 # --------------------------------------------------------------------------- reading
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
+    """The message of an exception on one line (its type name when it has none)."""
     return " ".join(str(exc).split()) or type(exc).__name__
 
 
-def _open_failure(exc: OSError) -> str:
-    text = _one_line(exc)
+def open_failure(exc: OSError) -> str:
+    """What ``h5py.File`` failing to open a file means, in one line."""
+    text = one_line(exc)
     m = re.search(r"truncated file: eof = (\d+).*?stored_eof = (\d+)", text)
     if m:
         return (
@@ -592,7 +642,7 @@ class SequenceReader:
         try:
             self._h5: Any = h5py.File(self.path, "r")
         except OSError as exc:
-            raise SequenceError(self.path, _open_failure(exc)) from exc
+            raise SequenceError(self.path, open_failure(exc)) from exc
         try:
             self.sequence = self._read_header()
         except SequenceError:
@@ -600,7 +650,7 @@ class SequenceReader:
             raise
         except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
             self._h5.close()
-            raise SequenceError(self.path, f"damaged file ({_one_line(exc)})") from exc
+            raise SequenceError(self.path, f"damaged file ({one_line(exc)})") from exc
 
     # -- context manager
     def __enter__(self) -> SequenceReader:
@@ -640,10 +690,10 @@ class SequenceReader:
             block: Float32Array = np.asarray(self._h5["depth"][start:stop], dtype=np.float32)
         except (OSError, ValueError, RuntimeError, KeyError) as exc:
             if stop - start == 1:
-                msg, frame = f"cannot read the depth frame ({_one_line(exc)})", start
+                msg, frame = f"cannot read the depth frame ({one_line(exc)})", start
             else:
                 msg, frame = (
-                    f"cannot read depth frames {start}..{stop - 1} ({_one_line(exc)})",
+                    f"cannot read depth frames {start}..{stop - 1} ({one_line(exc)})",
                     None,
                 )
             raise SequenceError(self.path, msg, frame=frame) from exc
@@ -747,11 +797,23 @@ class SequenceReader:
         )
         return np.asarray(ds[()], dtype=np_dtype)
 
-    def _finite(self, name: str, arr: NDArray[Any], *, per_frame: bool = True) -> None:
+    def _finite(
+        self,
+        name: str,
+        arr: NDArray[Any],
+        *,
+        per_frame: bool = True,
+        max_abs: float | None = MAX_ABS_VALUE,
+    ) -> None:
         bad = ~np.isfinite(arr)
         if bad.any():
             frame = int(np.argwhere(bad)[0][0]) if per_frame else None
             raise self._fail(f"{name} has NaN or inf", frame=frame)
+        if max_abs is not None:
+            big = np.abs(arr) > max_abs
+            if big.any():
+                frame = int(np.argwhere(big)[0][0]) if per_frame else None
+                raise self._fail(f"{name} has a value beyond {max_abs:g}", frame=frame)
 
     def _read_header(self) -> Sequence:
         h5 = self._h5
@@ -772,8 +834,9 @@ class SequenceReader:
                 f"attribute 'origin' is {origin!r}, expected 'synthetic' or 'imported'"
             )
         name = self._attr_str("name")
-        if not name:
-            raise self._fail("attribute 'name' is empty")
+        problem = name_problem(name)
+        if problem is not None:
+            raise self._fail(f"attribute 'name' {problem}")
 
         depth = self._dataset("depth", (("F", None), ("H", None), ("W", None)), "float32")
         n, h, w = (int(x) for x in depth.shape)
@@ -812,7 +875,7 @@ class SequenceReader:
             raise self._fail("background has a negative depth")
         if "frame_times_s" in h5:
             times = self._values("frame_times_s", (ff,), "float64")
-            self._finite("frame_times_s", times)
+            self._finite("frame_times_s", times, max_abs=None)
             if (np.diff(times) <= 0).any():
                 k = int(np.argmax(np.diff(times) <= 0)) + 1
                 raise self._fail("frame_times_s is not strictly increasing", frame=k)
@@ -850,8 +913,22 @@ class SequenceReader:
             if bad.any():
                 k, j = (int(x) for x in np.argwhere(bad)[0])
                 raise self._fail(f"visible marker '{names[j]}' has NaN or inf", frame=k)
+            big = (np.abs(np.nan_to_num(markers, posinf=0.0, neginf=0.0)) > MAX_ABS_VALUE).any(
+                axis=-1
+            )
+            if big.any():
+                k, j = (int(x) for x in np.argwhere(big)[0])
+                raise self._fail(
+                    f"marker '{names[j]}' has a coordinate beyond {MAX_ABS_VALUE:g} m", frame=k
+                )
             if (vertex < -1).any():
                 raise self._fail("dataset 'marker_vertex' has a value below -1")
+            n_vertices = body_mesh_vertex_count()
+            if (vertex >= n_vertices).any():
+                raise self._fail(
+                    "dataset 'marker_vertex' names a vertex beyond the body mesh "
+                    f"(0 to {n_vertices - 1})"
+                )
             gt.update(
                 markers_cam=markers,
                 marker_visible=visible,
@@ -859,15 +936,13 @@ class SequenceReader:
                 marker_names=tuple(str(s) for s in names),
             )
         if "joints" in h5:
-            if "joint_names" in h5.attrs and list(self._attr_json("joint_names")) != list(
-                JOINT_NAMES
-            ):
+            if "joint_names" in h5.attrs and self._attr_json("joint_names") != list(JOINT_NAMES):
                 raise self._fail("joint_names differ from this posetrack's 20-joint model")
             joints = self._values("joints", (ff, ("", N_JOINTS), ("", 3)), "float64")
             self._finite("joints", joints)
             gt["joints_cam"] = joints
         if "theta" in h5:
-            if "dof_names" in h5.attrs and list(self._attr_json("dof_names")) != list(dof_names()):
+            if "dof_names" in h5.attrs and self._attr_json("dof_names") != list(dof_names()):
                 raise self._fail("dof_names differ from this posetrack's pose vector")
             theta = self._values("theta", (ff, ("", N_DOF)), "float64")
             self._finite("theta", theta)
@@ -925,7 +1000,7 @@ class SequenceReader:
                 **gt,
             )
         except ValueError as exc:  # pragma: no cover - the checks above come first
-            raise self._fail(_one_line(exc)) from exc
+            raise self._fail(one_line(exc)) from exc
 
 
 def iter_depth(path: str | Path, chunk: int = 64) -> Iterator[tuple[int, Float32Array]]:

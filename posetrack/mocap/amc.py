@@ -40,7 +40,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posetrack.errors import MocapFormatError
-from posetrack.mocap.asf import AsfSkeleton, euler_rotation, read_lines
+from posetrack.mocap.asf import (
+    AsfSkeleton,
+    check_values,
+    euler_rotation,
+    is_plain_number,
+    read_lines,
+)
 
 FloatArray = NDArray[np.float64]
 
@@ -63,12 +69,15 @@ class AmcMotion:
         ``dof`` (or ``:root order``) order.
     degrees : bool
         Whether the angles are degrees (else radians).
+    frame_lines : tuple of int
+        1-based line of every frame's number (empty when not known).
     """
 
     path: Path
     frame_numbers: NDArray[np.int64]
     values: dict[str, FloatArray]
     degrees: bool
+    frame_lines: tuple[int, ...] = ()
 
     @property
     def n_frames(self) -> int:
@@ -113,28 +122,35 @@ class AsfPose:
 
 # --------------------------------------------------------------------------- parsing
 def _first_bad_value(
-    path: Path, rows: list[list[str]], where: list[int], labels: list[int], frames: list[int]
+    path: Path,
+    bone: str,
+    rows: list[list[str]],
+    where: list[int],
+    labels: list[int],
+    frames: list[int],
 ) -> MocapFormatError | None:
-    """Find the first non-number or non-finite value of one bone (slow, exact)."""
-    for k, row in enumerate(rows):
-        for t in row:
-            try:
-                v = float(t)
-            except ValueError:
-                return MocapFormatError(
-                    path,
-                    f"{t!r} is not a number",
-                    line=where[k] + 1,
-                    frame=labels[frames[k]],
-                )
-            if not np.isfinite(v):
-                return MocapFormatError(
-                    path,
-                    f"{t!r} is not a finite number",
-                    line=where[k] + 1,
-                    frame=labels[frames[k]],
-                )
+    """The error of the first bad value of one bone, or None (slow, exact)."""
+    try:
+        check_values(
+            None,
+            rows,
+            [w + 1 for w in where],
+            path,
+            f"bone {bone!r}",
+            [labels[f] for f in frames],
+            max_abs=None,
+        )
+    except MocapFormatError as exc:
+        return exc
     return None
+
+
+def _values_ok(arr: NDArray[np.float64], rows: list[list[str]]) -> bool:
+    return bool(np.isfinite(arr).all() and all(is_plain_number(t) for row in rows for t in row))
+
+
+#: Largest AMC frame number.
+MAX_FRAME_NUMBER = 10**9
 
 
 def read_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
@@ -246,6 +262,8 @@ def read_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
             if fidx >= 0 and count != expected:
                 raise missing_error(fidx)
             label = int(head)
+            if label > MAX_FRAME_NUMBER:
+                raise err(f"frame number {head} is out of range (at most 1e9)", i, None)
             if labels and label <= labels[-1]:
                 raise err(
                     f"frame number {label} after frame {labels[-1]} (frame numbers must increase)",
@@ -289,8 +307,8 @@ def read_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
             arr = np.array(vals[bn], dtype=np.float64).reshape(len(labels), ndof[bn])
         except ValueError:
             arr = None
-        if arr is None or not np.all(np.isfinite(arr)):
-            e = _first_bad_value(p, vals[bn], where[bn], labels, frame_of[bn])
+        if arr is None or not _values_ok(arr, vals[bn]):
+            e = _first_bad_value(p, bn, vals[bn], where[bn], labels, frame_of[bn])
             if e is None:  # pragma: no cover - numpy refused what float() accepts
                 e = MocapFormatError(p, f"bad values for bone {bn!r}", line=where[bn][0] + 1)
             bad.append(e)
@@ -303,6 +321,7 @@ def read_amc(path: str | Path, skeleton: AsfSkeleton) -> AmcMotion:
         frame_numbers=np.array(labels, dtype=np.int64),
         values=values,
         degrees=degrees,
+        frame_lines=tuple(i + 1 for i in label_lines),
     )
 
 

@@ -41,12 +41,15 @@ FloatArray = NDArray[np.float64]
 
 __all__ = [
     "INCH_M",
+    "MAX_ABS_VALUE",
     "AsfBone",
     "AsfRoot",
     "AsfSkeleton",
     "AsfUnits",
     "axis_rotation",
+    "check_values",
     "euler_rotation",
+    "is_plain_number",
     "parse_finite",
     "read_asf",
     "read_lines",
@@ -54,13 +57,20 @@ __all__ = [
 
 #: One inch in metres.
 INCH_M = 0.0254
+#: Largest magnitude of a number of a skeleton (ASF, BVH hierarchy): no skeleton holds
+#: more (it would be 10,000 km in centimetres), and larger values overflow the
+#: kinematics.  Motion values (AMC, BVH frames) may be any finite number; the joints
+#: they give are checked (:data:`posetrack.mocap.readers.MAX_POSITION_M`).
+MAX_ABS_VALUE = 1e9
+#: Range of the ASF ``:units length`` scale (CMU files say 0.45).
+UNITS_LENGTH_RANGE = (1e-6, 1e6)
 
 _AXES = ("X", "Y", "Z")
 
 
 # --------------------------------------------------------------------------- helpers
 def read_lines(path: str | Path, kind: type[MocapFormatError] = MocapFormatError) -> list[str]:
-    """Read a text file and split it into lines (CRLF, LF or a mix).
+    """Read a UTF-8 (or ASCII) text file and split it into lines (CRLF, LF or a mix).
 
     Parameters
     ----------
@@ -78,7 +88,10 @@ def read_lines(path: str | Path, kind: type[MocapFormatError] = MocapFormatError
     Raises
     ------
     MocapFormatError
-        The file cannot be read (missing, a directory, no permission).
+        The file cannot be read (missing, a directory, no permission), or it is not UTF-8
+        text: the first byte that is not is named by line and column.  (Motion-capture
+        exporters write ASCII; a byte that is not UTF-8 is damage or a file of another
+        kind, so it is refused rather than guessed at.)
     """
     p = Path(path)
     try:
@@ -87,12 +100,29 @@ def read_lines(path: str | Path, kind: type[MocapFormatError] = MocapFormatError
         raise kind(p, f"cannot read the file: {exc.strerror or exc}") from None
     try:
         text = raw.decode("utf-8")
-    except UnicodeDecodeError:
-        text = raw.decode("latin-1")
+    except UnicodeDecodeError as exc:
+        line_start = raw.rfind(b"\n", 0, exc.start) + 1
+        raise kind(
+            p,
+            f"not UTF-8 text: byte 0x{raw[exc.start]:02x} at column {exc.start - line_start + 1}",
+            line=raw.count(b"\n", 0, exc.start) + 1,
+        ) from None
+    if text.startswith("\ufeff"):
+        text = text[1:]  # a UTF-8 byte-order mark
     lines = text.split("\n")
     if lines and lines[-1] == "":
         lines.pop()  # the terminator of the last line starts no new line
     return lines
+
+
+def is_plain_number(token: str) -> bool:
+    """Whether ``float(token)`` reads the token as written in a motion file.
+
+    Python's ``float`` also takes digit separators (``1_0`` is 10) and non-ASCII digits
+    (U+0661, ARABIC-INDIC DIGIT ONE, is 1); a motion file holds neither, so such a token
+    is not a number.
+    """
+    return token.isascii() and "_" not in token
 
 
 def parse_finite(
@@ -103,8 +133,9 @@ def parse_finite(
     *,
     frame: int | None = None,
     allow_inf: bool = False,
+    max_abs: float | None = MAX_ABS_VALUE,
 ) -> float:
-    """Parse one number, rejecting NaN (and infinity unless ``allow_inf``).
+    """Parse one number, rejecting NaN, infinity (unless ``allow_inf``) and huge values.
 
     Parameters
     ----------
@@ -120,6 +151,9 @@ def parse_finite(
         Frame number, for the error message.
     allow_inf : bool
         Accept ``inf`` / ``-inf`` (ASF limits use them for "unlimited").
+    max_abs : float or None
+        Largest magnitude accepted (default :data:`MAX_ABS_VALUE`); ``None``: any finite
+        value.
 
     Returns
     -------
@@ -128,9 +162,11 @@ def parse_finite(
     Raises
     ------
     MocapFormatError
-        ``token`` is not a number, or not finite.
+        ``token`` is not a number, not finite, or larger than ``max_abs`` in magnitude.
     """
     try:
+        if not is_plain_number(token):
+            raise ValueError(token)
         v = float(token)
     except ValueError:
         raise MocapFormatError(
@@ -140,7 +176,68 @@ def parse_finite(
         raise MocapFormatError(
             path, f"{what}: {token!r} is not a finite number", line=line, frame=frame
         )
+    if max_abs is not None and math.isfinite(v) and abs(v) > max_abs:
+        raise MocapFormatError(
+            path,
+            f"{what}: {token!r} is out of range (at most {max_abs:g} in magnitude)",
+            line=line,
+            frame=frame,
+        )
     return v
+
+
+def check_values(
+    values: NDArray[np.float64] | None,
+    tokens: Sequence[Sequence[str]],
+    lines: Sequence[int],
+    path: str | Path,
+    what: str,
+    frames: Sequence[int | None] | None = None,
+    *,
+    max_abs: float | None = MAX_ABS_VALUE,
+) -> None:
+    """Check numbers converted in bulk, and name the first bad one like :func:`parse_finite`.
+
+    Parameters
+    ----------
+    values : (R, C) float64 or None
+        ``numpy.array(tokens, dtype=float64)``; ``None``: check every token.
+    tokens : R sequences of C str
+        The tokens the values were converted from.
+    lines : R int
+        1-based line of each row.
+    path : str or Path
+        File, for the error message.
+    what : str
+        What the numbers are, for the error message.
+    frames : R int or None, optional
+        Frame number of each row, for the error message.
+    max_abs : float or None
+        Largest magnitude accepted; ``None``: any finite value.
+
+    Raises
+    ------
+    MocapFormatError
+        A value that is not finite or is out of range, or a token that is not a plain
+        number (:func:`is_plain_number`; numpy takes ``1_0`` as 10).
+    """
+    if values is not None and bool(
+        np.isfinite(values).all()
+        and (max_abs is None or (np.abs(values) <= max_abs).all())
+        and all(is_plain_number(t) for row in tokens for t in row)
+    ):
+        return
+    for k, row in enumerate(tokens):
+        for t in row:
+            parse_finite(
+                t,
+                path,
+                lines[k],
+                what,
+                frame=None if frames is None else frames[k],
+                max_abs=max_abs,
+            )
+    raise AssertionError("unreachable")  # pragma: no cover
 
 
 def axis_rotation(axis: str, angle_rad: NDArray[np.float64] | float) -> FloatArray:
@@ -468,6 +565,9 @@ class _AsfParser:
             x = self.num(toks[1], ln, f":units {key}")
             if x <= 0:
                 raise self.err(f":units {key} must be positive, got {toks[1]}", ln)
+            lo, hi = UNITS_LENGTH_RANGE
+            if key == "length" and not lo <= x <= hi:
+                raise self.err(f":units length {toks[1]} is outside [{lo:g}, {hi:g}]", ln)
             if key == "length":
                 self.units = AsfUnits(self.units.mass, x, self.units.angle)
             else:

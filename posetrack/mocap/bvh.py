@@ -50,11 +50,12 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posetrack.errors import MocapFormatError
-from posetrack.mocap.asf import axis_rotation, parse_finite, read_lines
+from posetrack.mocap.asf import axis_rotation, check_values, parse_finite, read_lines
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "FRAME_TIME_RANGE_S",
     "BvhEndSite",
     "BvhFile",
     "BvhJoint",
@@ -65,6 +66,8 @@ __all__ = [
     "read_bvh",
 ]
 
+#: Range of ``Frame Time`` (seconds): 0.1 to 100,000 frames per second.
+FRAME_TIME_RANGE_S = (1e-5, 10.0)
 #: Largest rotation (degrees, any channel) a frame may have to count as a T-pose.
 TPOSE_MAX_DEG = 20.0
 #: Share of rotation channels that must be zero (within ``TPOSE_ZERO_DEG``) in a T-pose.
@@ -140,6 +143,8 @@ class BvhFile:
     first_frame_line : int
         1-based line of the first frame line (frame ``k``, 1-based, is on line
         ``first_frame_line + k - 1`` when there are no blank lines).
+    frame_lines : tuple of int
+        1-based line of every frame (empty when not known).
     """
 
     path: Path
@@ -148,6 +153,7 @@ class BvhFile:
     frame_time: float
     motion: FloatArray
     first_frame_line: int
+    frame_lines: tuple[int, ...] = ()
 
     @property
     def n_frames(self) -> int:
@@ -354,10 +360,14 @@ def read_bvh(path: str | Path) -> BvhFile:
     Raises
     ------
     MocapFormatError
-        With file and 1-based line (and frame, for motion lines): unbalanced braces, a
-        missing or misplaced keyword, an unknown channel, a bad ``Frames:`` or
-        ``Frame Time:``, a frame line with the wrong number of values, a non-number, NaN
-        or infinity, fewer (or more) frame lines than ``Frames:`` says.
+        With file and 1-based line (and frame, for motion lines): bytes that are not
+        UTF-8, unbalanced braces, a missing or misplaced keyword, an unknown channel, a
+        bad ``Frames:`` (not a count, or 0) or ``Frame Time:`` (not within
+        :data:`FRAME_TIME_RANGE_S`), a frame line with the wrong number of values, a
+        non-number, NaN or infinity, a hierarchy value (``OFFSET``) beyond
+        :data:`~posetrack.mocap.asf.MAX_ABS_VALUE`, fewer (or more) frame lines than
+        ``Frames:`` says.  A file of one frame is a motion of one frame (even when its
+        flavour adds a T-pose as frame 1 and the frame looks like one).
     """
     p = Path(path)
     lines = read_lines(p)
@@ -390,10 +400,22 @@ def read_bvh(path: str | Path) -> BvhFile:
     if not (ftok.isascii() and ftok.isdigit()):
         raise MocapFormatError(p, f"Frames: {ftok!r} is not a frame count", line=frames_idx + 1)
     n_frames = int(ftok)
+    if n_frames == 0:
+        raise MocapFormatError(
+            p, "'Frames: 0': the file holds no motion (at least one frame)", line=frames_idx + 1
+        )
     ttok, time_idx = header(frames_idx + 1, ("Frame", "Time"))
     frame_time = parse_finite(ttok, p, time_idx + 1, "Frame Time")
     if frame_time <= 0:
         raise MocapFormatError(p, f"Frame Time must be positive, got {ttok}", line=time_idx + 1)
+    lo, hi = FRAME_TIME_RANGE_S
+    if not lo <= frame_time <= hi:
+        raise MocapFormatError(
+            p,
+            f"Frame Time {ttok} s is outside [{lo:g}, {hi:g}] s "
+            f"(a frame rate of {1 / hi:g} to {1 / lo:g} frames per second)",
+            line=time_idx + 1,
+        )
 
     rows: list[list[str]] = []
     row_lines: list[int] = []
@@ -427,11 +449,16 @@ def read_bvh(path: str | Path) -> BvhFile:
         motion = np.array(rows, dtype=np.float64).reshape(n_frames, n_ch)
     except ValueError:
         motion = None
-    if motion is None or not np.all(np.isfinite(motion)):
-        for k, row in enumerate(rows):
-            for t in row:
-                parse_finite(t, p, row_lines[k] + 1, "frame value", frame=k + 1)
-        raise AssertionError("unreachable")  # pragma: no cover
+    check_values(
+        motion,
+        rows,
+        [i + 1 for i in row_lines],
+        p,
+        "frame value",
+        list(range(1, n_frames + 1)),
+        max_abs=None,
+    )
+    assert motion is not None
     first = row_lines[0] + 1 if row_lines else time_idx + 2
     return BvhFile(
         path=p,
@@ -440,6 +467,7 @@ def read_bvh(path: str | Path) -> BvhFile:
         frame_time=frame_time,
         motion=motion,
         first_frame_line=first,
+        frame_lines=tuple(i + 1 for i in row_lines),
     )
 
 

@@ -5,15 +5,20 @@ from __future__ import annotations
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 
+import numpy as np
+
 from posetrack.body.ik import IKParams, fit_theta, measure_skeleton
+from posetrack.body.skeleton import JOINT_NAMES, PARENTS
 from posetrack.errors import MocapFormatError
-from posetrack.mocap.motion import Motion
+from posetrack.mocap.motion import Motion, SourceMotion
 from posetrack.mocap.readers import read_source
 
-__all__ = ["MOTION_SUFFIXES", "find_motion_files", "load_motion"]
+__all__ = ["MIN_SEGMENT_M", "MOTION_SUFFIXES", "find_motion_files", "load_motion"]
 
 #: File endings that hold motions (an ASF holds only a skeleton).
 MOTION_SUFFIXES = (".amc", ".bvh")
+#: Shortest segment of the 20-joint chain a motion may have, metres (median over frames).
+MIN_SEGMENT_M = 1e-3
 
 
 def load_motion(
@@ -43,14 +48,57 @@ def load_motion(
     Raises
     ------
     MocapFormatError, SkeletonMapError
-        Malformed file, or a skeleton that does not map onto the 20 joints.
+        Malformed file, a skeleton that does not map onto the 20 joints, a segment of the
+        20-joint chain shorter than :data:`MIN_SEGMENT_M`, or a frame the θ fit cannot
+        fit (NaN: degenerate joints).
     """
     src = read_source(
         Path(path), asf_path=None if asf_path is None else Path(asf_path), units_m=units_m
     )
+    _check_segments(src)
     skel = measure_skeleton(src.joints_m)
-    theta, err = fit_theta(src.joints_m, skel, ik)
+    # A valid motion fits without a floating-point warning; a degenerate one (joints that
+    # coincide within a frame) gives NaN, which is reported by frame below.
+    with np.errstate(all="ignore"):
+        theta, err = fit_theta(src.joints_m, skel, ik)
+    bad = ~(np.isfinite(theta).all(axis=1) & np.isfinite(err))
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise MocapFormatError(
+            src.path,
+            "posetrack's body model cannot be fitted to this frame (its joints are "
+            "degenerate: coinciding or collinear hips and spine?)",
+            frame=int(src.frame_numbers[k]),
+        )
     return Motion(source=src, skeleton=skel, theta=theta, fit_error_m=err)
+
+
+def _check_segments(src: SourceMotion) -> None:
+    """Every segment of the 20-joint chain must have a length (the θ fit divides by it).
+
+    Raises
+    ------
+    MocapFormatError
+        A segment shorter than :data:`MIN_SEGMENT_M` (median over the frames), naming
+        the skeleton file and the line of the source bone (ASF) or joint (BVH).
+    """
+    j = src.joints_m
+    par = np.array(PARENTS[1:])
+    lengths = np.median(np.linalg.norm(j[:, 1:] - j[:, par], axis=-1), axis=0)
+    short = np.flatnonzero(~(lengths >= MIN_SEGMENT_M))
+    if short.size == 0:
+        return
+    child = int(short[0]) + 1
+    parent = PARENTS[child]
+    line = src.joint_lines[child] if src.joint_lines else None
+    where = src.skeleton_path if src.skeleton_path is not None else src.path
+    raise MocapFormatError(
+        where,
+        f"the segment {JOINT_NAMES[parent]}-{JOINT_NAMES[child]} of posetrack's body model "
+        f"is {lengths[child - 1] * 1e3:.3g} mm long in this skeleton (at least "
+        f"{MIN_SEGMENT_M * 1e3:g} mm; a bone of zero length?)",
+        line=line,
+    )
 
 
 def find_motion_files(paths: Iterable[str | Path]) -> list[Path]:

@@ -43,6 +43,11 @@ class SourceMotion:
         index of the frame line, so a dropped leading T-pose makes the first number 2).
     fps : float
         Frames per second of the recording.
+    joint_lines : tuple of (int or None), length 20, or empty
+        Per posetrack joint, the 1-based line of the source bone (ASF ``name`` field) or
+        joint (BVH ``JOINT``) it comes from, in :attr:`skeleton_path` (ASF) or
+        :attr:`path` (BVH), for error messages; ``None`` where there is none (the ASF
+        root), empty when unknown.
     """
 
     path: Path
@@ -52,6 +57,7 @@ class SourceMotion:
     rest_joints_m: NDArray[np.float64]
     frame_numbers: NDArray[np.int64]
     fps: float
+    joint_lines: tuple[int | None, ...] = ()
 
     @property
     def n_frames(self) -> int:

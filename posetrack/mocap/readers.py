@@ -46,10 +46,12 @@ from posetrack.mocap.jointmaps import (
 )
 from posetrack.mocap.motion import SourceMotion
 
-__all__ = ["AMC_FPS", "find_asf", "read_source"]
+__all__ = ["AMC_FPS", "MAX_POSITION_M", "find_asf", "read_source"]
 
 #: Frame rate of AMC files (CMU's Vicon system records at 120 Hz).
 AMC_FPS = 120.0
+#: Largest distance of a joint from the origin of the recording, metres.
+MAX_POSITION_M = 1e4
 
 
 def find_asf(amc_path: str | Path) -> Path:
@@ -91,6 +93,32 @@ def find_asf(amc_path: str | Path) -> Path:
     )
 
 
+def _check_positions(
+    path: Path,
+    joints_m: NDArray[np.float64],
+    frame_numbers: NDArray[np.int64],
+    frame_lines: tuple[int, ...],
+) -> None:
+    """The 20 joints of every frame must be finite and within :data:`MAX_POSITION_M`.
+
+    The readers take any finite channel value; a huge translation (or one that the
+    units make huge) would overflow the θ fit, so it is refused here, naming the frame.
+    """
+    ok = np.isfinite(joints_m).all(axis=(1, 2)) & (
+        np.abs(np.nan_to_num(joints_m)).max(axis=(1, 2), initial=0.0) <= MAX_POSITION_M
+    )
+    if ok.all():
+        return
+    k = int(np.argmin(ok))
+    raise MocapFormatError(
+        path,
+        f"the joints of this frame lie beyond {MAX_POSITION_M:g} m of the origin (or are not "
+        "finite): a translation too large for its units?",
+        line=frame_lines[k] if k < len(frame_lines) else None,
+        frame=int(frame_numbers[k]),
+    )
+
+
 def _check_units(path: Path, units_m: float | None) -> None:
     if units_m is not None and not (math.isfinite(units_m) and units_m > 0):
         raise MocapFormatError(path, f"units_m must be a positive number, got {units_m}")
@@ -102,14 +130,18 @@ def _read_amc_source(path: Path, asf_path: Path | None, units_m: float | None) -
     jmap = FLAVOURS["cmu-asf"]
     check_asf_bones(jmap, skeleton.bone_names, asf, {b.name: b.line for b in skeleton.bones})
     motion = read_amc(path, skeleton)
-    pose = asf_forward_kinematics(skeleton, motion.values, degrees=motion.degrees)
+    with np.errstate(all="ignore"):  # huge values overflow; checked below
+        pose = asf_forward_kinematics(skeleton, motion.values, degrees=motion.degrees)
     rest = asf_rest_pose(skeleton)
 
     def lookup(ps: AsfPose, p: SourcePoint) -> NDArray[np.float64]:
         return ps.end(p.name) if p.kind == "end" else ps.start(p.name)
 
-    joints = jmap.apply(lambda p: lookup(pose, p))
+    with np.errstate(all="ignore"):
+        joints = jmap.apply(lambda p: lookup(pose, p))
+    _check_positions(path, joints, motion.frame_numbers, motion.frame_lines)
     rest_joints = jmap.apply(lambda p: lookup(rest, p))[0]
+    bone_lines = {b.name: b.line for b in skeleton.bones}
     return SourceMotion(
         path=path,
         skeleton_path=asf,
@@ -118,6 +150,7 @@ def _read_amc_source(path: Path, asf_path: Path | None, units_m: float | None) -
         rest_joints_m=rest_joints,
         frame_numbers=motion.frame_numbers,
         fps=AMC_FPS,
+        joint_lines=tuple(bone_lines.get(pts[-1].name) for pts in jmap.points),
     )
 
 
@@ -133,22 +166,28 @@ def _read_bvh_source(path: Path, units_m: float | None) -> SourceMotion:
     scale = units_m if units_m is not None else jmap.units_m
     assert scale is not None  # every BVH flavour has its unit
     start = 1 if jmap.leading_tpose and bvh.n_frames > 1 and is_tpose_frame(bvh, 0) else 0
-    pose = bvh_forward_kinematics(bvh, scale, frames=slice(start, None))
+    with np.errstate(all="ignore"):  # huge values overflow; checked below
+        pose = bvh_forward_kinematics(bvh, scale, frames=slice(start, None))
     rest = bvh_rest_pose(bvh, scale)
 
     def lookup(ps: BvhPose, p: SourcePoint) -> NDArray[np.float64]:
         return ps.end_site(p.name) if p.kind == "end" else ps.joint(p.name)
 
-    joints = jmap.apply(lambda p: lookup(pose, p))
+    with np.errstate(all="ignore"):
+        joints = jmap.apply(lambda p: lookup(pose, p))
+    numbers = np.arange(start + 1, bvh.n_frames + 1, dtype=np.int64)
+    _check_positions(path, joints, numbers, bvh.frame_lines[start:])
     rest_joints = jmap.apply(lambda p: lookup(rest, p))[0]
+    joint_lines = {j.name: j.line for j in bvh.joints}
     return SourceMotion(
         path=path,
         skeleton_path=None,
         flavour=jmap.flavour,
         joints_m=joints,
         rest_joints_m=rest_joints,
-        frame_numbers=np.arange(start + 1, bvh.n_frames + 1, dtype=np.int64),
+        frame_numbers=numbers,
         fps=1.0 / bvh.frame_time,
+        joint_lines=tuple(joint_lines.get(pts[-1].name) for pts in jmap.points),
     )
 
 
@@ -179,8 +218,9 @@ def read_source(
     Raises
     ------
     MocapFormatError
-        Unknown suffix, an ``.asf`` given alone, a missing ASF, or a malformed file (the
-        message names file, line and frame).
+        Unknown suffix, an ``.asf`` given alone, a missing ASF, a malformed file, or a
+        frame whose joints lie beyond :data:`MAX_POSITION_M` (the message names file,
+        line and frame).
     SkeletonMapError
         The skeleton's joints do not fit a known flavour (unknown or missing joints).
     """

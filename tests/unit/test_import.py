@@ -12,7 +12,7 @@ from click.testing import CliRunner
 from PIL import Image
 from posetrack_cli.main import cli
 
-from posetrack.errors import PosetrackError
+from posetrack.errors import ConfigError, PosetrackError
 from posetrack.io.depth_import import (
     DepthImportError,
     ImportParams,
@@ -214,7 +214,7 @@ def test_intrinsics_errors(tmp_path: Path, over: dict[str, Any], match: str) -> 
 def test_intrinsics_not_json(tmp_path: Path) -> None:
     p = tmp_path / "cam.json"
     p.write_text("fx = 10")
-    with pytest.raises(DepthImportError, match=r"cam\.json: not valid JSON"):
+    with pytest.raises(DepthImportError, match=r"cam\.json:1: not valid JSON"):
         read_intrinsics(p)
 
 
@@ -367,3 +367,85 @@ def test_cli_import_error_is_one_line(runner: CliRunner, tmp_path: Path) -> None
     assert len(lines) == 1 and "Traceback" not in r.output, r.output
     assert lines[0].startswith("posetrack: error: ") and "depth_3.png: 8-bit" in lines[0]
     assert not out.exists()
+
+
+# --------------------------------------------------------------------------- fuzz finds
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        # an integer beyond the float range was an OverflowError (a traceback)
+        ('"fps": 1' + "0" * 400, r"'fps' must be a finite number, got 1000"),
+        # a frame rate whose frame times overflow was a RuntimeWarning in the import
+        ('"fps": 1e-320', r"camera fps = 9\.99989e-321 is outside"),
+        ('"fps": 1e300', r"camera fps = 1e\+300 is outside"),
+        ('"fx": 1e-320', r"camera fx = 9\.99989e-321 px is outside"),
+        ('"cx": -1e308', r"camera cx = -1e\+308 px is more than the image size"),
+        ('"width": 1e9', r"camera size 1000000000x6 is larger than"),
+        # JSON keeps the last of two equal keys without a word
+        ('"fx": 12.0', r"key 'fx' is given twice"),
+        ('"depth_kind": 3', r"'depth_kind' must be \"z\" or \"radial\", got 3"),
+    ],
+)
+def test_intrinsics_values_out_of_range(tmp_path: Path, text: str, match: str) -> None:
+    p = tmp_path / "cam.json"
+    base = {"fx": 10.0, "fy": 11.0, "cx": 3.5, "cy": 2.5, "width": W, "height": H}
+    key = text.split('"')[1]
+    if "twice" not in match:
+        base.pop(key, None)
+    p.write_text(json.dumps(base)[:-1] + ", " + text + "}")
+    with pytest.raises(DepthImportError, match=match) as ei:
+        read_intrinsics(p)
+    assert str(ei.value).startswith(f"{p}: ") and "\n" not in str(ei.value)
+
+
+def test_intrinsics_not_utf8_and_deeply_nested(tmp_path: Path) -> None:
+    p = tmp_path / "cam.json"
+    p.write_bytes(b'{"fx": 1\xe9}')
+    with pytest.raises(DepthImportError, match=r"cam\.json: not UTF-8 text \(.* at byte 8\)"):
+        read_intrinsics(p)
+    p.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(DepthImportError, match="nested too deeply"):
+        read_intrinsics(p)
+
+
+def test_png_header_methods_are_checked(tmp_path: Path) -> None:
+    import struct
+    import zlib
+
+    data = bytearray(_png16(tmp_path / "a.png", np.ones((H, W))).read_bytes())
+    for offset, value, words in ((26, 1, "compression 1"), (28, 9, "interlace 9")):
+        bad = bytearray(data)
+        bad[offset] = value
+        bad[29:33] = struct.pack(">I", zlib.crc32(bytes(bad[12:29])))  # a valid CRC
+        p = tmp_path / "b.png"
+        p.write_bytes(bytes(bad))
+        with pytest.raises(DepthImportError, match=words):
+            read_depth_png(p)
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("frame,marker,x,y,z\n1,A,0,0,1e308\n", r"m.csv:2: z 1e308 is out of range"),
+        ("frame,marker,x,y,z\n1_0,A,0,0,1\n", r"m.csv:2: frame '1_0' is not an integer"),
+        ("frame,marker,x,y,z\n1,A,0,\u0661,1\n", r"m.csv:2: y '\u0661' is not a number"),
+        (
+            "frame,marker,x,y,z,vertex\n1,A,0,0,1," + "9" * 30 + "\n",
+            r"m.csv:2: vertex '9999.*' has more than 18 digits",
+        ),
+        ("frame,marker,x,y,z,vertex\n1,A,0,0,1,5000\n", r"m.csv:2: vertex 5000 is not a vertex"),
+        # lines are counted at "\n" only, as an editor counts them
+        ("frame,marker,x,y,z\n1,A,0,0,1\x1c\n2,A,0,0,zero\n", r"m.csv:3: z 'zero' is not"),
+    ],
+)
+def test_marker_csv_values(tmp_path: Path, text: str, match: str) -> None:
+    p = tmp_path / "m.csv"
+    p.write_text(text)
+    with pytest.raises(DepthImportError, match=match) as ei:
+        read_marker_csv(p, [1, 2, 3])
+    assert "\n" not in str(ei.value)
+
+
+def test_sequence_name_must_be_a_file_name() -> None:
+    with pytest.raises(ConfigError, match="not a file name"):
+        ImportParams(name="../elsewhere")

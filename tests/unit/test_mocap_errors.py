@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -307,3 +308,182 @@ def test_fuzz_asf(tmp_path_factory: pytest.TempPathFactory, chain: AsfSkeleton, 
 @given(text=mutations((MOCAP / "tiny.bvh").read_text().splitlines()))
 def test_fuzz_bvh(tmp_path_factory: pytest.TempPathFactory, chain: AsfSkeleton, text: str) -> None:
     _fuzz(tmp_path_factory.mktemp("f"), "x.bvh", text, chain)
+
+
+# --------------------------------------------------------------------------- issue 9
+def test_bvh_without_frames_is_one_line(tmp_path: Path) -> None:
+    """``Frames: 0`` is refused at its line (it used to fail in the θ fit, a traceback)."""
+    head = (MOCAP / "tiny.bvh").read_text().split("Frames:")[0]
+    p = tmp_path / "zero.bvh"
+    p.write_text(head + "Frames: 0\nFrame Time: 0.1\n")
+    with pytest.raises(MocapFormatError) as ei:
+        read_bvh(p)
+    assert ei.value.line == 26 and "'Frames: 0'" in ei.value.reason
+    assert "\n" not in str(ei.value)
+
+
+def test_one_frame_bvh_is_a_motion_of_one_frame(tmp_path: Path) -> None:
+    n_ch = 6 + 3 * (len(_MB) - 1)
+    # a leading-T-pose flavour whose only frame is the zero pose: kept, not dropped
+    p = write_bvh(tmp_path / "one.bvh", _MB, _MB_ENDS, frames=[[0.0] * n_ch])
+    s = read_source(p)
+    assert s.n_frames == 1 and s.frame_numbers.tolist() == [1]
+
+
+@pytest.mark.parametrize("suffix", [".bvh", ".amc", ".asf"])
+def test_bytes_that_are_not_utf8_name_line_and_column(
+    tmp_path: Path, chain: AsfSkeleton, suffix: str
+) -> None:
+    src = {".bvh": "tiny.bvh", ".amc": "chain.amc", ".asf": "chain.asf"}[suffix]
+    lines = (MOCAP / src).read_bytes().split(b"\n")
+    lines[4] = lines[4][:3] + b"\xe9" + lines[4][3:]  # Latin-1 e-acute
+    p = tmp_path / f"x{suffix}"
+    p.write_bytes(b"\n".join(lines))
+    with pytest.raises(MocapFormatError) as ei:
+        if suffix == ".amc":
+            read_amc(p, chain)
+        elif suffix == ".asf":
+            read_asf(p)
+        else:
+            read_bvh(p)
+    assert ei.value.line == 5
+    assert ei.value.reason == "not UTF-8 text: byte 0xe9 at column 4"
+
+
+def test_utf8_byte_order_mark_is_skipped(tmp_path: Path) -> None:
+    p = tmp_path / "bom.bvh"
+    p.write_bytes(b"\xef\xbb\xbf" + (MOCAP / "tiny.bvh").read_bytes())
+    np.testing.assert_array_equal(read_bvh(p).motion, read_bvh(MOCAP / "tiny.bvh").motion)
+
+
+@pytest.mark.parametrize("token", ["1_0", "\u0661", "\uff11"])
+def test_numbers_python_reads_but_a_file_does_not_hold(
+    tmp_path: Path, chain: AsfSkeleton, token: str
+) -> None:
+    """``float`` reads ``1_0`` as 10 and non-ASCII digits as digits; a motion file holds
+    neither."""
+    bvh = (MOCAP / "tiny.bvh").read_text().splitlines()
+    bvh[28] = bvh[28].replace("1 2 3", f"1 {token} 3", 1)
+    p = tmp_path / "n.bvh"
+    p.write_text("\n".join(bvh) + "\n", encoding="utf-8")
+    with pytest.raises(MocapFormatError, match="is not a number") as ei:
+        read_bvh(p)
+    assert (ei.value.line, ei.value.frame) == (29, 2)
+    amc = (MOCAP / "chain.amc").read_text().replace("b1 90", f"b1 {token}")
+    q = tmp_path / "n.amc"
+    q.write_text(amc, encoding="utf-8")
+    with pytest.raises(MocapFormatError, match="is not a number"):
+        read_amc(q, chain)
+    asf = (MOCAP / "chain.asf").read_text().replace("length 2", f"length {token}")
+    r = tmp_path / "n.asf"
+    r.write_text(asf, encoding="utf-8")
+    with pytest.raises(MocapFormatError, match="is not a number"):
+        read_asf(r)
+
+
+def test_hierarchy_values_and_frame_time_are_bounded(tmp_path: Path) -> None:
+    good = (MOCAP / "tiny.bvh").read_text()
+    cases = [
+        (good.replace("OFFSET 1 0 0", "OFFSET 1e300 0 0"), 8, "out of range"),
+        (good.replace("Frame Time: 0.1", "Frame Time: 1e-320"), 27, "is outside"),
+        (good.replace("Frame Time: 0.1", "Frame Time: 1e9"), 27, "is outside"),
+    ]
+    for k, (text, line, words) in enumerate(cases):
+        p = tmp_path / f"b{k}.bvh"
+        p.write_text(text)
+        with pytest.raises(MocapFormatError) as ei:
+            read_bvh(p)
+        assert ei.value.line == line and words in ei.value.reason, (k, str(ei.value))
+    asf = (MOCAP / "chain.asf").read_text()
+    for k, (old, new, line) in enumerate(
+        [
+            ("  length 0.0254\n", "  length 1e-300\n", 6),
+            ("direction 1 0 0", "direction 1e308 0 0", 19),
+        ]
+    ):
+        p = tmp_path / f"a{k}.asf"
+        p.write_text(asf.replace(old, new, 1))
+        with pytest.raises(MocapFormatError) as ei:
+            read_asf(p)
+        assert ei.value.line == line, str(ei.value)
+    # motion values are read as written, however large (the AMC round trip is exact)
+    big = good.replace("1 2 3 90", "1 2 3 1e300")
+    p = tmp_path / "big.bvh"
+    p.write_text(big)
+    assert read_bvh(p).motion[1, 3] == 1e300
+
+
+def test_huge_translation_names_the_frame(tmp_path: Path) -> None:
+    """A finite root translation that overflows the kinematics is refused by frame."""
+    n_ch = 6 + 3 * (len(_MB) - 1)
+    frames = [[0.0] * n_ch, [1.0] * n_ch, [1e305, 0.0, 0.0] + [1.0] * (n_ch - 3)]
+    p = write_bvh(tmp_path / "far.bvh", _MB, _MB_ENDS, frames=frames)
+    with pytest.raises(MocapFormatError) as ei:
+        read_source(p)
+    assert ei.value.frame == 3 and ei.value.line == p.read_text().count("\n")
+    assert "beyond 10000 m" in ei.value.reason
+
+
+def test_zero_length_bone_names_the_asf_line(tmp_path: Path) -> None:
+    from posetrack.mocap.load import load_motion
+
+    asf = write_cmu_asf(tmp_path / "07.asf")
+    amc = write_zero_amc(tmp_path / "07_01.amc", asf)
+    lines = asf.read_text().splitlines()
+    k = lines.index("     name lfemur")
+    assert lines[k + 2].startswith("     length")
+    lines[k + 2] = "     length 0"
+    asf.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MocapFormatError) as ei:
+        load_motion(amc)
+    e = ei.value
+    assert e.path == str(asf) and e.line == k + 1
+    assert "segment left_hip-left_knee" in e.reason and "0 mm" in e.reason
+
+
+def test_degenerate_hips_name_the_frame(tmp_path: Path) -> None:
+    """Hips that coincide leave the θ fit without a frame: NaN, refused by frame."""
+    from posetrack.body.skeleton import default_skeleton
+    from posetrack.mocap.bvh_write import write_bvh as write_posetrack_bvh
+    from posetrack.mocap.load import load_motion
+    from posetrack.mocap.procedural import ProceduralParams, procedural_motion
+
+    p = tmp_path / "walk.bvh"
+    write_posetrack_bvh(p, procedural_motion("walk", ProceduralParams(seconds=0.05)),
+                        default_skeleton(), 120.0)  # fmt: skip
+    lines = p.read_text().splitlines()
+    left = lines.index("  JOINT left_hip") + 2
+    right = lines.index("  JOINT right_hip") + 2
+    lines[right] = lines[left]
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(MocapFormatError) as ei:
+        load_motion(p)
+    assert ei.value.frame == 1 and "cannot be fitted" in ei.value.reason
+
+
+@pytest.mark.parametrize("command", ["model", "build-db", "synth"])
+def test_cli_bvh_without_frames_is_one_line(tmp_path: Path, command: str) -> None:
+    """Issue 9, point 10: ``Frames: 0`` was a 44-line traceback and RuntimeWarnings."""
+    from click.testing import CliRunner
+    from posetrack_cli.main import cli
+
+    from posetrack.body.skeleton import default_skeleton
+    from posetrack.mocap.bvh_write import bvh_text
+    from posetrack.mocap.procedural import ProceduralParams, procedural_motion
+
+    theta = procedural_motion("walk", ProceduralParams(seconds=0.05))
+    head = bvh_text(theta, default_skeleton(), 120.0).split("Frames:")[0]
+    p = tmp_path / "zero.bvh"
+    p.write_text(head + "Frames: 0\nFrame Time: 0.0083333\n")
+    out = tmp_path / "out"
+    args = {
+        "model": ["--motion", str(p), "--out", str(out / "m.obj")],
+        "build-db": [str(p), "--out", str(out / "db.h5"), "-q"],
+        "synth": [str(p), "--out", str(out), "-q"],
+    }[command]
+    result = CliRunner().invoke(cli, [command, *args])
+    assert result.exit_code == 2, result.output
+    lines = [ln for ln in result.stderr.splitlines() if ln.strip()]
+    assert lines == [f"posetrack: error: {p}:{head.count(chr(10)) + 1}: 'Frames: 0': the file "
+                     "holds no motion (at least one frame)"], result.stderr  # fmt: skip
+    assert not out.exists() or not any(out.iterdir())

@@ -253,6 +253,18 @@ def _poke(name: str, index: tuple[int, ...], value: Any) -> Callable[[h5py.File]
         (_replace("camera_rotation", 2 * np.eye(3)), "not a rotation matrix"),
         (_poke("background", (1, 1), np.inf), "background has NaN or inf"),
         (_poke("joints", (2, 0, 0), np.nan), "\\(frame 2\\): joints has NaN or inf"),
+        # found by tests/fuzz/test_fuzz_hdf5.py: values the tracker or the evaluation
+        # cannot use, and names that are not file names
+        (_set_attr("name", "../up"), "attribute 'name' '../up' is not a file name"),
+        (_set_attr("name", ""), "attribute 'name' is empty"),
+        (_set_attr("fx", 1e-300), "camera fx = 1e-300 px is outside"),
+        (_set_attr("cy", -1e9), "camera cy = -1e\\+09 px is more than the image size"),
+        (_set_attr("fps", 1e300), "camera fps = 1e\\+300 is outside"),
+        (_set_attr("joint_names", "5"), "joint_names differ"),
+        (_poke("markers", (1, 2, 0), 3e38), "\\(frame 1\\): marker 'C7' has a coordinate"),
+        (_poke("marker_vertex", (0,), 5000), "names a vertex beyond the body mesh"),
+        (_poke("theta", (1, 3), 1e300), "\\(frame 1\\): theta has a value beyond 1000"),
+        (_poke("camera_translation", (2,), -1e300), "camera_translation has a value beyond"),
     ],
 )
 def test_validation_errors(tmp_path: Path, mutate: Callable[[h5py.File], None], match: str) -> None:
@@ -324,3 +336,18 @@ def test_damaged_depth_chunk_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(SequenceError, match=r"cannot read depth frames 0\.\.4 \(") as ei:
         read_sequence(p, chunk=5)
     assert "\n" not in str(ei.value)
+
+
+def test_depth_beyond_the_range_names_the_frame(tmp_path: Path) -> None:
+    p = tmp_path / "seq.h5"
+    write_sequence(_seq(), p)
+    with h5py.File(p, "a") as h5:
+        h5["depth"][3, 2, 5] = 1e30
+    with pytest.raises(SequenceError, match=r"\(frame 3\): depth has a value beyond 1000 m"):
+        read_sequence(p)
+
+
+def test_a_name_that_is_not_a_file_name_is_refused() -> None:
+    for name in ("a/b", "..", "c\\d"):
+        with pytest.raises(ValueError, match="file name"):
+            dataclasses.replace(_seq(), name=name)

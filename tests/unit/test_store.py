@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import h5py
 import numpy as np
@@ -129,3 +131,91 @@ def test_mirror_record_and_files_written_before_it(tmp_path: Path) -> None:
         read_database(p)
     with pytest.raises(ValueError, match="mirrored must have shape"):
         _mirrored(db, flags[:4])
+
+
+# --------------------------------------------------------------------------- fuzz finds
+def _attr(name: str, value: Any) -> Callable[[h5py.File], None]:
+    def f(h5: h5py.File) -> None:
+        h5.attrs[name] = value
+
+    return f
+
+
+def _del_attr(name: str) -> Callable[[h5py.File], None]:
+    def f(h5: h5py.File) -> None:
+        del h5.attrs[name]
+
+    return f
+
+
+def _dataset(name: str, data: Any) -> Callable[[h5py.File], None]:
+    def f(h5: h5py.File) -> None:
+        del h5[name]
+        h5.create_dataset(name, data=data)
+
+    return f
+
+
+def _value(name: str, index: tuple[int, ...], value: Any) -> Callable[[h5py.File], None]:
+    def f(h5: h5py.File) -> None:
+        h5[name][index] = value
+
+    return f
+
+
+# each was a traceback (TypeError, ValueError, KeyError) before
+# tests/fuzz/test_fuzz_hdf5.py found it
+@pytest.mark.parametrize(
+    ("mutate", "match"),
+    [
+        (_attr("body_shape", np.int8(-3)), "attribute 'body_shape' is not a string"),
+        (_attr("body_shape", '{"height_scale": 9}'), "attribute 'body_shape' is not a body shape"),
+        (_attr("body_shape", "[1]"), "attribute 'body_shape' is not a JSON object"),
+        (_attr("provenance", np.inf), "attribute 'provenance' is not a string"),
+        (_del_attr("provenance"), "missing attribute 'provenance'"),
+        (_attr("schema_version", np.nan), "attribute 'schema_version' is not finite"),
+        (_attr("n_input_poses", "[1, 2]"), "attribute 'n_input_poses' is not a number"),
+        (_attr("n_input_poses", 3), "'n_input_poses' is 3, fewer than the 40 poses held"),
+        (_attr("coverage_m", "{}"), "attribute 'coverage_m' is not a number"),
+        (_attr("threshold_m", 0.0), "attribute 'threshold_m' must be > 0"),
+        (_attr("joint_names", np.array([1.0, 2.0])), "attribute 'joint_names' is not a string"),
+        (_attr("joint_names", "{"), "attribute 'joint_names' is not valid JSON"),
+        (_attr("end_effectors", '["head"]'), "end_effectors differ"),
+        (_attr("mirror", "yes"), "attribute 'mirror' is not a boolean"),
+        (_dataset("features", np.full((40, 15), "x", dtype=object)), "'features' has dtype"),
+        (_dataset("joints", np.zeros((40, 20, 3), np.float32)), "'joints' has dtype float32"),
+        (_dataset("source_frame", np.zeros(40)), "'source_frame' has dtype float64"),
+        (_dataset("source_file", np.zeros(40)), "'source_file' has dtype float64, expected UTF-8"),
+        (_dataset("model_bone_lengths", np.zeros(20)), "'model_bone_lengths' has a bone that"),
+        (_dataset("end_effector_vertices", np.full(5, 99999)), "outside the body mesh"),
+        (_dataset("mirrored", np.full(40, 2, np.uint8)), "'mirrored' holds a value other than"),
+        (_value("features", (7, 2), 1e300), "'features' has a value beyond 1000 m in pose 7"),
+        (_value("select_dist", (3,), np.nan), "'select_dist' has a NaN or negative value"),
+    ],
+)
+def test_damaged_database_is_one_line(
+    tmp_path: Path, mutate: Callable[[h5py.File], None], match: str
+) -> None:
+    p = tmp_path / "db.h5"
+    write_database(_db(), p)
+    with h5py.File(p, "a") as h5:
+        mutate(h5)
+    with pytest.raises(DatabaseError, match=match) as ei:
+        read_database(p)
+    assert str(ei.value).startswith(f"{p}: ") and "\n" not in str(ei.value)
+
+
+def test_damaged_chunk_and_truncation_are_one_line(tmp_path: Path) -> None:
+    p = tmp_path / "db.h5"
+    write_database(_db(), p)
+    with h5py.File(p) as h5:
+        info = h5["theta"].id.get_chunk_info(0)
+    data = bytearray(p.read_bytes())
+    data[info.byte_offset : info.byte_offset + info.size] = bytes(info.size)
+    p.write_bytes(bytes(data))
+    with pytest.raises(DatabaseError, match="damaged file") as ei:
+        read_database(p)
+    assert "\n" not in str(ei.value)
+    p.write_bytes(bytes(data[: len(data) // 2]))
+    with pytest.raises(DatabaseError, match="not a readable HDF5 file: truncated"):
+        read_database(p)
