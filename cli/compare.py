@@ -11,8 +11,8 @@ from posetrack.io.atomic import write_text_atomic
 
 
 @click.command("compare")
-@click.argument("baseline", type=click.Path(dir_okay=False, path_type=Path))
-@click.argument("new", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("baseline", type=click.Path(path_type=Path))
+@click.argument("new", type=click.Path(path_type=Path))
 @click.option(
     "--tolerance-mm",
     type=click.FloatRange(min=0.0),
@@ -28,6 +28,13 @@ from posetrack.io.atomic import write_text_atomic
     help="Largest allowed drop of the feature accuracy, points of percent.",
 )
 @click.option(
+    "--tolerance-tracked-pct",
+    type=click.FloatRange(min=0.0),
+    default=1.0,
+    show_default=True,
+    help="Largest allowed drop of the share of frames tracked, points of percent.",
+)
+@click.option(
     "--markdown",
     "markdown_path",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -39,15 +46,22 @@ def compare(
     new: Path,
     tolerance_mm: float,
     tolerance_pct: float,
+    tolerance_tracked_pct: float,
     markdown_path: Path | None,
 ) -> None:
-    """Compare report.json files BASELINE and NEW of `posetrack evaluate`.
+    """Compare reports BASELINE and NEW of `posetrack evaluate` (report.json or its folder).
 
-    Exits 1 when NEW regresses beyond a tolerance, 0 otherwise (2 on bad input).  A
-    sequence present in one report only is listed with a warning, not counted as a
-    regression.
+    Exits 1 when NEW regresses beyond a tolerance, 0 otherwise (2 on bad input, such as
+    a file that is not a posetrack report of a known schema_version).  A sequence present
+    in one report only is listed with a warning, not counted as a regression.
     """
-    cmp = compare_reports(baseline, new, tolerance_mm=tolerance_mm, tolerance_pct=tolerance_pct)
+    cmp = compare_reports(
+        baseline,
+        new,
+        tolerance_mm=tolerance_mm,
+        tolerance_pct=tolerance_pct,
+        tolerance_tracked_pct=tolerance_tracked_pct,
+    )
     click.echo(cmp.to_text())
     for w in cmp.warnings():
         click.echo(f"warning: {w}", err=True)

@@ -10,6 +10,9 @@ from posetrack_cli.options import command_line
 from posetrack.evaluation.report import evaluate as run_evaluation
 from posetrack.evaluation.report import read_extrema_cost, write_report
 
+#: Exit status when --strict finds incomplete inputs.
+EXIT_INCOMPLETE = 3
+
 
 @click.command("evaluate")
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
@@ -27,20 +30,72 @@ from posetrack.evaluation.report import read_extrema_cost, write_report
     default=None,
     help="Extrema cost per n (posetrack bench-extrema), for the Fig. 3 plot.",
 )
-def evaluate(results: tuple[Path, ...], out_dir: Path, extrema_path: Path | None) -> None:
-    """Evaluate tracking RESULTS (files, or folders of .h5 results) against ground truth."""
+@click.option(
+    "--sequences",
+    "sequence_dirs",
+    multiple=True,
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="A folder to look for the tracked sequences in first (moved sequences are found "
+    "by name or by SHA-256); repeatable.",
+)
+@click.option(
+    "--allow-changed-sequence",
+    is_flag=True,
+    help="Score results whose sequence changed since it was tracked (a warning in the "
+    "report) instead of refusing them.",
+)
+@click.option(
+    "--strict",
+    is_flag=True,
+    help=f"Exit {EXIT_INCOMPLETE} when inputs are incomplete (a sequence of a suite.json, or "
+    "of another mode, without a result); the report is written all the same.",
+)
+def evaluate(
+    results: tuple[Path, ...],
+    out_dir: Path,
+    extrema_path: Path | None,
+    sequence_dirs: tuple[Path, ...],
+    allow_changed_sequence: bool,
+    strict: bool,
+) -> None:
+    """Evaluate tracking RESULTS (files, or folders of .h5 results) against ground truth.
+
+    Exits 0, 2 on bad input (one line), 3 with --strict when inputs are incomplete.
+    """
     files: list[Path] = []
     for r in results:
         files.extend(sorted(r.glob("*.h5")) if r.is_dir() else [r])
     if not files:
         raise click.UsageError("no result files (*.h5) found")
     cost = read_extrema_cost(extrema_path) if extrema_path is not None else None
-    report = run_evaluation(files, extrema_cost=cost, command=command_line())
+    report = run_evaluation(
+        files,
+        extrema_cost=cost,
+        command=command_line(),
+        sequence_dirs=sequence_dirs,
+        allow_changed_sequence=allow_changed_sequence,
+    )
     write_report(report, out_dir)
     mean = report.overall_mean_error_mm
+    ov = report.data["overall"]
     p = report.data["primary"]
     click.echo(f"report: {out_dir / 'report.md'}")
+    if mean is not None:
+        figure = f"{mean:.1f} mm"
+    elif not ov.get("n_tracked"):
+        figure = "n/a (no frame tracked)"
+    else:
+        figure = "n/a (no ground-truth markers)"
     click.echo(
-        f"mean marker error ({p['mode']}, {p['resolution']}): "
-        + ("n/a (no ground-truth markers)" if mean is None else f"{mean:.1f} mm")
+        f"mean marker error ({p['mode']}, {p['resolution']}): {figure}, over the tracked "
+        f"frames: {ov.get('n_tracked')} of {ov.get('n_frames')}"
     )
+    for w in report.warnings:
+        click.echo(f"warning: {w}", err=True)
+    if not report.complete:
+        click.echo(f"warning: incomplete inputs: {report.missing_summary()}", err=True)
+        if strict:
+            click.echo(
+                f"posetrack: error: {len(report.missing)} missing input(s) (--strict)", err=True
+            )
+            raise click.exceptions.Exit(EXIT_INCOMPLETE)

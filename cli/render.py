@@ -9,7 +9,8 @@ from posetrack_cli.options import quiet_option
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.database.store import read_database
-from posetrack.io.result import read_result
+from posetrack.io.result import ResultError, locate_sequence, read_result, tracking_folder
+from posetrack.provenance import file_sha256
 from posetrack.render import (
     BodyModel,
     FrameRangeError,
@@ -49,7 +50,16 @@ from posetrack.render import (
     "sequence_path",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
-    help="The tracked sequence, when it is no longer where the result says.",
+    help="The tracked sequence, when it is no longer where the result says (drawn on even "
+    "if it changed since it was tracked, with a warning).",
+)
+@click.option(
+    "--sequences",
+    "sequence_dirs",
+    multiple=True,
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="A folder to look for the tracked sequence in first (a moved sequence is found by "
+    "name or by SHA-256); repeatable.",
 )
 @click.option("--dpi", type=click.FloatRange(min=10.0), default=80.0, show_default=True)
 @quiet_option
@@ -59,6 +69,7 @@ def render(
     out: Path,
     db_path: Path | None,
     sequence_path: Path | None,
+    sequence_dirs: tuple[Path, ...],
     dpi: float,
     quiet: bool,
 ) -> None:
@@ -68,7 +79,23 @@ def render(
         frames = parse_frames(frames_spec, res.n_frames)
     except FrameRangeError as exc:
         raise click.BadParameter(str(exc), param_hint="'--frames'") from exc
-    db_file = db_path if db_path is not None else database_from_provenance(res)
+    want = res.recorded_sequence_sha256
+    if sequence_path is None:
+        loc = locate_sequence(result_path, res, search_dirs=sequence_dirs)
+        if loc.changed:
+            raise ResultError(result_path, f"{loc.change()} (--sequence FILE draws on it anyway)")
+        sequence_path = loc.path
+    elif want is not None and file_sha256(sequence_path) != want:
+        click.echo(
+            f"warning: {sequence_path} is not the sequence {result_path} was tracked on "
+            "(another SHA-256)",
+            err=True,
+        )
+    db_file = (
+        db_path
+        if db_path is not None
+        else database_from_provenance(res, base_dir=tracking_folder(result_path, res))
+    )
     body = None
     if db_file is None:
         click.echo(

@@ -6,11 +6,16 @@ import dataclasses
 from pathlib import Path
 
 import click
+from posetrack_cli import interrupt
 from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.database.store import read_database
-from posetrack.io.result import write_result
+from posetrack.errors import SequenceError
+from posetrack.evaluation.metrics import no_person_frames
+from posetrack.io.atomic import output_folder
+from posetrack.io.result import ResultError, TrackResult, write_result
+from posetrack.io.sequence import SequenceReader
 from posetrack.provenance import make_provenance
 from posetrack.tracking.tracker import track_sequence
 
@@ -44,6 +49,12 @@ def result_name(sequence_name: str, mode: str, resolution: str) -> str:
     "(database lookup only) [hybrid].",
 )
 @click.option("--resolution", type=click.Choice(["full", "half"]), default=None, help="[full]")
+@click.option(
+    "--overwrite",
+    is_flag=True,
+    help="Replace result files that exist already (default: refuse, so that two runs or "
+    "two inputs never overwrite each other's results).",
+)
 @config_option
 @quiet_option
 def track(
@@ -52,10 +63,15 @@ def track(
     out_dir: Path,
     mode: str | None,
     resolution: str | None,
+    overwrite: bool,
     config_path: Path | None,
     quiet: bool,
 ) -> None:
-    """Track full-body pose in depth SEQUENCES (files or folders of .h5 sequences)."""
+    """Track full-body pose in depth SEQUENCES (files or folders of .h5 sequences).
+
+    Every input needs its own sequence name, and result files that exist are not
+    replaced without --overwrite (both are one-line errors, exit 2, before tracking).
+    """
     cfg = load_cli_config(config_path)
     params = cfg.tracker_params
     if mode is not None:
@@ -70,18 +86,49 @@ def track(
             files.append(s)
     if not files:
         raise click.UsageError("no sequence files (*.h5) found")
+    taken: dict[str, Path] = {}
+    for f in files:
+        with SequenceReader(f) as reader:
+            name = reader.sequence.name
+        if name in taken:
+            raise SequenceError(
+                f, f"sequence name '{name}' is taken already by {taken[name]} in this run "
+                "(their results would overwrite each other)"
+            )  # fmt: skip
+        taken[name] = f
+        out = out_dir / result_name(name, params.mode, params.resolution)
+        if out.exists() and not overwrite:
+            raise ResultError(out, "exists already; use --overwrite to replace it")
     db = read_database(db_path)
     conf = {"tracker": dataclasses.asdict(params)}
-    out_dir.mkdir(parents=True, exist_ok=True)
-    with ClickProgress(enabled=not quiet) as bar:
+    interrupt.expect_outputs(len(files), "results", out_dir)
+    with output_folder(out_dir), ClickProgress(enabled=not quiet) as bar:
         for f in files:
             prov = make_provenance(command=command_line(), config=conf, inputs=[f, db_path])
             res = track_sequence(f, db, params, progress=bar, provenance=prov, config=conf)
             out = out_dir / result_name(res.sequence_name, params.mode, params.resolution)
-            write_result(res, out)
+            write_result(res, out, overwrite=overwrite)
+            interrupt.output_written(out)
             share = float((res.winner == 1).sum()) / max(1, int(res.tracked.sum()))
             click.echo(
                 f"{out}: {res.n_frames} frames, {int(res.tracked.sum())} tracked, "
                 f"database won {100 * share:.1f} %, "
                 f"{res.timing_ms.sum(axis=1).mean():.1f} ms/frame"
             )
+            warning = untracked_warning(res, params.min_points)
+            if warning:
+                click.echo(f"warning: {out}: {warning}", err=True)
+
+
+def untracked_warning(res: TrackResult, min_points: int) -> str | None:
+    """The warning "no person found in N of M frames" (and how many more untracked), or None."""
+    none = no_person_frames(res, min_points)
+    n_none = 0 if none is None else int(none.sum())
+    n_untracked = res.n_frames - res.n_tracked
+    if not n_untracked:
+        return None
+    more = n_untracked - n_none
+    if not n_none:
+        return f"{more} of {res.n_frames} frames not tracked"
+    text = f"no person found in {n_none} of {res.n_frames} frames"
+    return text + (f", {more} more not tracked" if more else "")

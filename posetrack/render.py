@@ -162,23 +162,32 @@ def output_kind(out: str | Path) -> str:
     return "dir"
 
 
-def database_from_provenance(result: TrackResult) -> Path | None:
+def database_from_provenance(
+    result: TrackResult, *, base_dir: str | Path | None = None
+) -> Path | None:
     """The pose database named among the result's provenance inputs, if it still exists.
 
-    The first input that exists and reads as a pose database is taken.
+    The first input that exists and reads as a pose database is taken.  A relative path
+    is tried as it is (the current folder) and then against ``base_dir`` (the folder the
+    tracker ran in, :func:`posetrack.io.result.tracking_folder`).
     """
     inputs = result.provenance.get("inputs", [])
     if not isinstance(inputs, list):
         return None
+    seq = Path(result.sequence_file)
     for entry in inputs:
         path = entry.get("path") if isinstance(entry, dict) else None
-        if not isinstance(path, str) or not Path(path).is_file():
+        if not isinstance(path, str) or path == result.sequence_file:
             continue
-        if Path(path).resolve() == Path(result.sequence_file).resolve():
-            continue
-        with contextlib.suppress(DatabaseError):
-            read_database(path)
-            return Path(path)
+        cands = [Path(path)]
+        if base_dir is not None and not Path(path).is_absolute():
+            cands.append(Path(base_dir) / path)
+        for cand in cands:
+            if not cand.is_file() or (seq.is_file() and cand.resolve() == seq.resolve()):
+                continue
+            with contextlib.suppress(DatabaseError):
+                read_database(cand)
+                return cand
     return None
 
 
@@ -341,7 +350,9 @@ def render_result(
         file name containing ``{frame}`` (one PNG per frame; ``{frame:05d}`` works too),
         or a folder (``<sequence>_<frame:05d>.png`` in it).
     sequence_path : str or Path, optional
-        The tracked sequence; default ``result.sequence_file``.
+        The tracked sequence; default ``result.sequence_file`` (relative to the current
+        folder; :func:`posetrack.io.result.locate_sequence` finds it from anywhere, and
+        checks that it is the sequence that was tracked).
     body : BodyModel, optional
         The body model for the mesh (:meth:`BodyModel.from_database`).
     dpi : float

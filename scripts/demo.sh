@@ -23,7 +23,9 @@ fi
 "$BIN/posetrack" db-info "$OUT/db.h5"
 "$BIN/posetrack" synth --suite "$SUITE" --out "$OUT/sequences" -q
 for mode in hybrid local db; do
-  "$BIN/posetrack" track "$OUT/sequences" --db "$OUT/db.h5" --out "$OUT/results" --mode "$mode" -q
+  "$BIN/posetrack" track "$OUT/sequences" --db "$OUT/db.h5" --out "$OUT/results" --mode "$mode" \
+    --overwrite -q
 done
-"$BIN/posetrack" evaluate "$OUT/results" --out "$OUT/report"
+# --strict: exit 3 when a sequence of suite.json or of one mode has no result (CI gate)
+"$BIN/posetrack" evaluate "$OUT/results" --out "$OUT/report" --strict
 echo "demo: done; the report is $OUT/report/report.md (machine-readable: $OUT/report/report.json)"

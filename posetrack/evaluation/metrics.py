@@ -13,10 +13,15 @@ The numeric kernels (:func:`marker_error_stats`, :func:`feature_accuracy`,
 Conventions
 -----------
 * Errors are reported in millimetres (``*_mm``), shares in [0, 1].
-* Every frame of the result counts, tracked or not (an untracked frame keeps the previous
-  pose, and its error is part of what the tracker delivers).
-* Eq. 7, the average marker error, is the total error over all frames and the markers
-  visible in each frame, divided by the total number of visible markers; it is *not* the
+* Marker and joint errors count the *tracked* frames only: an untracked frame has no
+  estimate (it repeats the previous pose, or holds none), so averaging it as an error
+  would score frames the tracker said it could not track.  How many frames were tracked
+  is reported beside the error (:class:`TrackedFrames`: ``tracked_share``, the frames not
+  tracked and, among them, those without a person), so that a tracker cannot look better
+  by tracking less.  Feature accuracy, the vote share and the timing are per frame as
+  documented on each plug-in.
+* Eq. 7, the average marker error, is the total error over the tracked frames and the
+  markers visible in each, divided by the total number of those markers; it is *not* the
   mean of per-frame means.
 """
 
@@ -33,6 +38,7 @@ from posetrack.body.skeleton import END_EFFECTORS, JOINT_NAMES
 from posetrack.camera import Camera, project
 from posetrack.io.result import STAGES, TrackResult
 from posetrack.io.sequence import Sequence
+from posetrack.tracking.tracker import TrackerParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -47,10 +53,12 @@ __all__ = [
     "MarkerError",
     "Metric",
     "Timing",
+    "TrackedFrames",
     "VoteShare",
     "end_effector_targets",
     "feature_accuracy",
     "marker_error_stats",
+    "no_person_frames",
     "targets_in_image",
     "timing_table",
 ]
@@ -407,7 +415,13 @@ def _pooled_stats(per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 class MarkerError:
-    """Eq. 7, the average marker error, with spread, worst frame and the 10 cm share."""
+    """Eq. 7, the average marker error, with spread, worst frame and the 10 cm share.
+
+    Over the tracked frames only (module docstring); an untracked frame's
+    ``frame_error_mm`` is ``None``.  A marker counts where the mocap ring sees it and both
+    positions are finite (the result's markers are NaN only where the sequence has no
+    vertex for a marker; :func:`posetrack.evaluation.report.evaluate` checks that).
+    """
 
     name = "marker_error"
 
@@ -418,7 +432,12 @@ class MarkerError:
         est = result.markers_cam
         if gt.shape != est.shape:
             raise ValueError(f"markers of sequence {gt.shape} and result {est.shape} differ")
-        vis = seq.marker_visible & np.isfinite(est).all(axis=-1) & np.isfinite(gt).all(axis=-1)
+        vis = (
+            seq.marker_visible
+            & np.asarray(result.tracked, dtype=bool)[:, None]
+            & np.isfinite(est).all(axis=-1)
+            & np.isfinite(gt).all(axis=-1)
+        )
         err = np.linalg.norm(np.nan_to_num(est) - np.nan_to_num(gt), axis=-1)
         out = marker_error_stats(err, vis)
         out["available"] = True
@@ -433,19 +452,23 @@ class MarkerError:
 
 
 class JointError:
-    """Per-joint mean distance to the ground-truth joints, millimetres (all frames)."""
+    """Per-joint mean distance to the ground-truth joints, millimetres (tracked frames)."""
 
     name = "joint_error"
 
     def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
         if seq.joints_cam is None:
             return {"available": False}
-        d_mm = 1e3 * np.linalg.norm(result.joints_cam - seq.joints_cam, axis=-1)  # (F, 20)
+        tracked = np.asarray(result.tracked, dtype=bool)
+        d_mm = 1e3 * np.linalg.norm(result.joints_cam[tracked] - seq.joints_cam[tracked], axis=-1)
+        n = int(d_mm.shape[0])  # (n, 20)
         return {
             "available": True,
-            "n_frames": int(d_mm.shape[0]),
-            "mean_error_mm": _f(d_mm.mean()),
-            "per_joint_mm": {j: _f(d_mm[:, i].mean()) for i, j in enumerate(JOINT_NAMES)},
+            "n_frames": n,
+            "mean_error_mm": _f(d_mm.mean()) if n else None,
+            "per_joint_mm": {
+                j: _f(d_mm[:, i].mean()) if n else None for i, j in enumerate(JOINT_NAMES)
+            },
             "_sum_mm": d_mm.sum(axis=0),
         }
 
@@ -468,7 +491,9 @@ class FeatureAccuracy:
 
     A frame counts when the five end-effector markers are visible to the mocap ring and
     inside the depth image (:func:`end_effector_targets`); ``n_outside_image`` says how
-    many frames the image rule excluded.
+    many frames the image rule excluded.  Such a frame counts whether it was tracked or
+    not: an untracked frame with fewer than five extrema is a wrong one (the extraction
+    failed where the ground truth shows a person).
     """
 
     name = "feature_accuracy"
@@ -526,13 +551,96 @@ class VoteShare:
         }
 
 
+def no_person_frames(result: TrackResult, min_points: int | None = None) -> BoolArray | None:
+    """The untracked frames that had no person: fewer foreground points than the tracker needs.
+
+    Parameters
+    ----------
+    result : TrackResult
+        Its ``extra["n_points"]`` (foreground points per frame) is used.
+    min_points : int, optional
+        The tracker's ``min_points``; default the result's configuration
+        (``config["tracker"]["min_points"]``), else :class:`TrackerParams`' default.
+
+    Returns
+    -------
+    (F,) bool or None
+        ``None`` when the result does not record ``n_points``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from types import SimpleNamespace
+    >>> r = SimpleNamespace(tracked=np.array([True, False, False]),
+    ...                     extra={"n_points": np.array([900, 0, 400])}, config={})
+    >>> no_person_frames(r).tolist()
+    [False, True, False]
+    """
+    n_pts = result.extra.get("n_points")
+    if n_pts is None or np.shape(n_pts) != np.shape(result.tracked):
+        return None
+    if min_points is None:
+        tracker = result.config.get("tracker")
+        value = tracker.get("min_points") if isinstance(tracker, dict) else None
+        if isinstance(value, int) and not isinstance(value, bool):
+            min_points = value
+        else:
+            min_points = TrackerParams().min_points
+    out: BoolArray = ~np.asarray(result.tracked, dtype=bool) & (np.asarray(n_pts) < min_points)
+    return out
+
+
+class TrackedFrames:
+    """How many frames were tracked, beside the errors that count tracked frames only.
+
+    ``n_untracked`` counts every frame the tracker marked untracked, ``n_no_person`` those
+    among them without a person (:func:`no_person_frames`; ``None`` when the result does
+    not record the foreground points); ``tracked_share`` is ``n_tracked / n_frames``.
+    """
+
+    name = "tracked"
+
+    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
+        tracked = np.asarray(result.tracked, dtype=bool)
+        f = int(tracked.size)
+        n = int(tracked.sum())
+        none = no_person_frames(result)
+        return {
+            "n_frames": f,
+            "n_tracked": n,
+            "n_untracked": f - n,
+            "n_no_person": None if none is None else int(none.sum()),
+            "tracked_share": n / f if f else None,
+            "untracked_frames": [int(k) for k in np.flatnonzero(~tracked)],
+        }
+
+    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
+        f = sum(int(d["n_frames"]) for d in per_sequence)
+        n = sum(int(d["n_tracked"]) for d in per_sequence)
+        known = [d["n_no_person"] for d in per_sequence]
+        return {
+            "n_frames": f,
+            "n_tracked": n,
+            "n_untracked": f - n,
+            "n_no_person": None if None in known else sum(int(v) for v in known),
+            "tracked_share": n / f if f else None,
+        }
+
+
 class Timing:
-    """Run time per stage (paper Table 1), over all frames."""
+    """Run time per stage (paper Table 1), over the frames after the first of each result.
+
+    The first frame is left out: in a fresh process it would carry one-off costs
+    (numba's compilation or cache load, first-touch allocations) that
+    :meth:`~posetrack.tracking.tracker.Tracker.warm_up` moves out of the timed frames,
+    but results tracked without the warm-up still have them there.
+    """
 
     name = "timing"
 
     def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        return {"table": timing_table(result.timing_ms), "_timing_ms": result.timing_ms}
+        t = result.timing_ms[1:]
+        return {"table": timing_table(t), "_timing_ms": t, "frames": int(t.shape[0])}
 
     def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
         t = np.concatenate([d["_timing_ms"] for d in per_sequence], axis=0)
@@ -545,5 +653,6 @@ METRICS: tuple[Metric, ...] = (
     JointError(),
     FeatureAccuracy(),
     VoteShare(),
+    TrackedFrames(),
     Timing(),
 )

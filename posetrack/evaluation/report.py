@@ -1,11 +1,12 @@
 """The evaluation report: results paired with their sequences, metrics, tables, figures.
 
 :func:`evaluate` reads tracking results (``posetrack track``), pairs each with the
-sequence it was made from (the result's ``sequence_file``), runs every metric plug-in of
-:data:`posetrack.evaluation.metrics.METRICS` per sequence and combines them, grouped by
-(mode, resolution).  :func:`write_report` writes ``report.json``, ``per_sequence.csv``,
-``per_joint.csv``, ``timing.csv`` (``ablation.csv`` with several modes), ``report.md``
-and ``figures/*.png``, each atomically.  :func:`bench_extrema` makes the data of Fig. 3.
+sequence it was made from (:func:`posetrack.io.result.locate_sequence`), runs every
+metric plug-in of :data:`posetrack.evaluation.metrics.METRICS` per sequence and combines
+them, grouped by (mode, resolution).  :func:`write_report` writes ``report.json``,
+``per_sequence.csv``, ``per_joint.csv``, ``timing.csv`` (``ablation.csv`` with several
+modes), ``report.md`` and ``figures/*.png``, each atomically, and only once all of them
+are made.  :func:`bench_extrema` makes the data of Fig. 3.
 
 Groups
 ------
@@ -13,9 +14,30 @@ Groups
   are ``overall`` and ``sequences.<name>`` of ``report.json``.
 * ``modes.<mode>`` holds each mode's group at full resolution (else half).
 * ``timing.<resolution>`` is Table 1 over the hybrid results at that resolution (else
-  the first mode present there).
+  the first mode present there), over the frames after the first of each sequence.
 * ``config`` is the resolved configuration of the first primary result, so that
   ``posetrack compare`` can list configuration differences.
+
+Checks
+------
+Nothing is scored that cannot be scored right.  A result is refused (one-line
+:class:`EvaluationError` or :class:`~posetrack.io.result.ResultError`) when its sequence
+cannot be found, is not the one it was tracked on (its SHA-256 differs from the one the
+result records; ``allow_changed_sequence`` turns that into a warning), has another name,
+frame or marker count, or when the result has NaN for a marker the sequence has a vertex
+for in a tracked frame.  An *incomplete* input is reported, not refused: a sequence
+listed in the ``suite.json`` of a sequence folder whose file is missing, or a sequence
+that some (mode, resolution) group lacks; ``missing`` lists them, ``complete`` is false,
+and the ablation's ``COMBINED`` row is computed only over the sequences every mode has
+(``combined_sequences``).
+
+Schema
+------
+``schema_version`` 2 (``posetrack compare`` reads 1 and 2).  Since 1: errors count the
+tracked frames only; ``tracked_share``, ``n_untracked`` and ``n_no_person`` beside them;
+``complete``, ``missing``, ``warnings``; ``ablation.combined_sequences`` and
+``ablation.excluded_sequences``; ``inputs[].sequence_sha256`` and
+``inputs[].sequence_verified``.
 """
 
 from __future__ import annotations
@@ -38,7 +60,7 @@ from posetrack.errors import InputFileError
 from posetrack.evaluation import plots
 from posetrack.evaluation.metrics import METRICS, Metric
 from posetrack.io.atomic import write_bytes_atomic
-from posetrack.io.result import STAGES, TrackResult, read_result
+from posetrack.io.result import STAGES, TrackResult, locate_sequence, read_result
 from posetrack.io.sequence import Sequence as PtSequence
 from posetrack.io.sequence import SequenceReader, read_sequence
 from posetrack.provenance import file_sha256, make_provenance
@@ -47,6 +69,8 @@ from posetrack.tracking.prepare import prepare
 from posetrack.tracking.tracker import TrackerParams
 
 __all__ = [
+    "KIND",
+    "SCHEMA_VERSION",
     "EvaluationError",
     "EvaluationReport",
     "bench_extrema",
@@ -56,7 +80,11 @@ __all__ = [
 ]
 
 MODES = ("local", "db", "hybrid")
-SCHEMA_VERSION = 1
+KIND = "posetrack-evaluation"
+SCHEMA_VERSION = 2
+#: The manifest ``posetrack synth`` writes into a sequence folder.
+SUITE_MANIFEST = "suite.json"
+_SUITE_KIND = "posetrack-synth-manifest"
 
 
 class EvaluationError(InputFileError):
@@ -84,6 +112,27 @@ class EvaluationReport:
         v = self.data["overall"]["mean_error_mm"]
         return None if v is None else float(v)
 
+    @property
+    def complete(self) -> bool:
+        """False when a sequence is missing somewhere (:attr:`missing`)."""
+        return not self.data["missing"]
+
+    @property
+    def missing(self) -> list[dict[str, Any]]:
+        """What is missing: ``sequence``, ``mode`` and ``resolution`` (or None), ``reason``."""
+        out: list[dict[str, Any]] = self.data["missing"]
+        return out
+
+    @property
+    def warnings(self) -> list[str]:
+        """Warnings about the inputs (one line each), also in ``report.md``."""
+        out: list[str] = self.data["warnings"]
+        return out
+
+    def missing_summary(self) -> str:
+        """The missing inputs on one line (empty when complete)."""
+        return "; ".join(f"{m['sequence']}: {m['reason']}" for m in self.missing)
+
 
 def _public(d: Mapping[str, Any]) -> dict[str, Any]:
     """A metric dict without its internal (``_``) keys."""
@@ -96,11 +145,13 @@ def _summary(metrics: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
     je = metrics.get("joint_error", {})
     fa = metrics.get("feature_accuracy", {})
     vo = metrics.get("vote", {})
+    tr = metrics.get("tracked", {})
     worst = me.get("worst")
     if worst is None and me.get("worst_frame") is not None:
         worst = {"frame": me["worst_frame"], "error_mm": me["worst_frame_error_mm"]}
     return {
         "mean_error_mm": me.get("mean_error_mm"),
+        "tracked_share": tr.get("tracked_share"),
         "std_mm": me.get("std_mm"),
         "median_mm": me.get("median_mm"),
         "p95_mm": me.get("p95_mm"),
@@ -110,17 +161,11 @@ def _summary(metrics: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
         "joint_mean_error_mm": je.get("mean_error_mm"),
         "feature_accuracy": fa.get("share"),
         "database_share": vo.get("database_share"),
-        "n_tracked": vo.get("n_tracked"),
-        "n_frames": vo.get("n_frames"),
+        "n_tracked": tr.get("n_tracked", vo.get("n_tracked")),
+        "n_frames": tr.get("n_frames", vo.get("n_frames")),
+        "n_untracked": tr.get("n_untracked"),
+        "n_no_person": tr.get("n_no_person"),
     }
-
-
-def _resolve_sequence(res_path: Path, res: TrackResult) -> Path:
-    given = Path(res.sequence_file)
-    for cand in (given, res_path.parent / given, res_path.parent / given.name):
-        if cand.is_file():
-            return cand
-    raise EvaluationError(res_path, f"its sequence file '{res.sequence_file}' does not exist")
 
 
 @dataclass
@@ -131,12 +176,97 @@ class _Group:
     per_seq: list[dict[str, dict[str, Any]]] = field(default_factory=list)
 
 
+def _check_pair(rp: Path, res: TrackResult, sp: Path, seq: PtSequence) -> None:
+    """The result belongs to this sequence, and has a number wherever one is scored."""
+    if seq.name != res.sequence_name:
+        raise EvaluationError(
+            rp, f"result of sequence '{res.sequence_name}' but {sp} holds '{seq.name}'"
+        )
+    if seq.n_frames != res.n_frames:
+        raise EvaluationError(rp, f"{res.n_frames} frames but {sp} has {seq.n_frames}")
+    if seq.markers_cam is not None and seq.markers_cam.shape != res.markers_cam.shape:
+        raise EvaluationError(rp, f"marker count differs from {sp}")
+    if seq.marker_vertex is not None and res.markers_cam.shape[1] == seq.marker_vertex.size:
+        has_vertex = np.asarray(seq.marker_vertex) >= 0
+        bad = (
+            ~np.isfinite(res.markers_cam).all(axis=-1)
+            & has_vertex[None, :]
+            & np.asarray(res.tracked, dtype=bool)[:, None]
+        )
+        if bad.any():
+            k, j = (int(v) for v in np.argwhere(bad)[0])
+            names = list(seq.marker_names or ())
+            label = names[j] if j < len(names) else str(j)
+            raise EvaluationError(
+                rp, f"marker '{label}' is NaN in a tracked frame (the sequence has a vertex "
+                "for it)", frame=k
+            )  # fmt: skip
+
+
+def _read_manifest(path: Path) -> list[tuple[str, str]] | None:
+    """(name, file) of every sequence a ``suite.json`` lists; None if not a synth manifest."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        msg = " ".join(str(exc).split())
+        raise EvaluationError(path, f"not a readable JSON suite manifest ({msg})") from None
+    if not isinstance(doc, dict) or doc.get("kind") != _SUITE_KIND:
+        return None
+    seqs = doc.get("sequences")
+    if not isinstance(seqs, list):
+        raise EvaluationError(path, "'sequences' must be a list")
+    out = []
+    for i, e in enumerate(seqs):
+        if not (isinstance(e, dict) and isinstance(e.get("name"), str)
+                and isinstance(e.get("file"), str)):  # fmt: skip
+            raise EvaluationError(path, f"sequences[{i}] needs a 'name' and a 'file'")
+        out.append((e["name"], e["file"]))
+    return out
+
+
+def _missing(
+    groups: Mapping[tuple[str, str], _Group], folders: Sequence[Path]
+) -> list[dict[str, Any]]:
+    """What is missing: every sequence of a group or of a suite manifest, in every group."""
+    names: list[str] = []
+    for g in groups.values():
+        names.extend(n for n in g.names if n not in names)
+    missing: list[dict[str, Any]] = []
+    no_file: set[str] = set()
+    for folder in folders:
+        mf = folder / SUITE_MANIFEST
+        listed = _read_manifest(mf) if mf.is_file() else None
+        for name, file in listed or ():
+            if name not in names:
+                names.append(name)
+            if not (folder / file).is_file() and name not in no_file:
+                no_file.add(name)
+                missing.append(
+                    {
+                        "sequence": name,
+                        "mode": None,
+                        "resolution": None,
+                        "reason": f"listed in {mf} but its file {folder / file} is missing",
+                    }
+                )
+    for (mode, resn), g in groups.items():
+        for n in names:
+            if n not in g.names and n not in no_file:
+                missing.append(
+                    {"sequence": n, "mode": mode, "resolution": resn,
+                     "reason": f"no {mode}/{resn} result"}
+                )  # fmt: skip
+    return missing
+
+
 def evaluate(
     result_paths: Sequence[str | Path],
     *,
     extrema_cost: Mapping[str, Any] | None = None,
     metrics: Sequence[Metric] = METRICS,
     command: str | None = None,
+    sequence_dirs: Sequence[str | Path] = (),
+    allow_changed_sequence: bool = False,
 ) -> EvaluationReport:
     """Evaluate tracking results against the ground truth of their sequences (§4).
 
@@ -150,40 +280,63 @@ def evaluate(
         The plug-ins (default :data:`~posetrack.evaluation.metrics.METRICS`).
     command : str, optional
         The command line, for the provenance record.
+    sequence_dirs : paths
+        Folders to look for the sequences in first (moved sequences, found by name or by
+        SHA-256; :func:`~posetrack.io.result.locate_sequence`).  Their ``suite.json`` is
+        checked as well.
+    allow_changed_sequence : bool
+        Score a result against a sequence whose SHA-256 differs from the one it was
+        tracked on (a warning in the report) instead of refusing it.
 
     Returns
     -------
     EvaluationReport
+        Its :attr:`~EvaluationReport.missing` lists incomplete inputs (module docstring).
 
     Raises
     ------
     EvaluationError
-        A result's sequence file is missing or does not match the result, or a
-        (sequence, mode, resolution) is given twice.
+        A result's sequence file is missing, changed since it was tracked or does not
+        match the result, a marker is NaN in a tracked frame, or a (sequence, mode,
+        resolution) is given twice.
     ResultError, SequenceError
-        An unreadable input.
+        An unreadable or degenerate input.
     """
     if not result_paths:
         raise ValueError("no result files")
+    dirs = [Path(d) for d in sequence_dirs]
+    for d in dirs:
+        if not d.is_dir():
+            raise EvaluationError(d, "not a folder (of sequences)")
+    hashes: dict[Path, str] = {}
     seq_cache: dict[Path, PtSequence] = {}
     groups: dict[tuple[str, str], _Group] = {}
     inputs: list[dict[str, Any]] = []
     configs: dict[tuple[str, str], dict[str, Any]] = {}
+    warnings: list[str] = []
+    folders: list[Path] = []
     for rp in map(Path, result_paths):
         res = read_result(rp)
-        sp = _resolve_sequence(rp, res)
+        loc = locate_sequence(rp, res, search_dirs=dirs, hashes=hashes)
+        sp = loc.path
+        if loc.changed:
+            if not allow_changed_sequence:
+                raise EvaluationError(
+                    rp, f"{loc.change()} (track it again, or --allow-changed-sequence)"
+                )
+            warnings.append(
+                f"{rp} scored against {sp}, which changed since it was tracked "
+                f"(SHA-256 {str(loc.recorded_sha256)[:12]}... then, {str(loc.sha256)[:12]}... now)"
+            )
+        elif not loc.verified:
+            warnings.append(f"{rp} records no SHA-256 of its sequence: {sp} not verified")
         key_path = sp.resolve()
         if key_path not in seq_cache:
             seq_cache[key_path] = read_sequence(sp, load_depth=False)
+        if key_path.parent not in folders:
+            folders.append(key_path.parent)
         seq = seq_cache[key_path]
-        if seq.name != res.sequence_name:
-            raise EvaluationError(
-                rp, f"result of sequence '{res.sequence_name}' but {sp} holds '{seq.name}'"
-            )
-        if seq.n_frames != res.n_frames:
-            raise EvaluationError(rp, f"{res.n_frames} frames but {sp} has {seq.n_frames}")
-        if seq.markers_cam is not None and seq.markers_cam.shape != res.markers_cam.shape:
-            raise EvaluationError(rp, f"marker count differs from {sp}")
+        _check_pair(rp, res, sp, seq)
         g = groups.setdefault((res.mode, res.resolution), _Group(res.mode, res.resolution))
         if seq.name in g.names:
             raise EvaluationError(
@@ -198,11 +351,17 @@ def evaluate(
                 "sha256": file_sha256(rp),
                 "sequence": seq.name,
                 "sequence_file": str(sp),
+                "sequence_sha256": loc.sha256 or hashes.get(key_path) or file_sha256(sp),
+                "sequence_verified": loc.verified,
                 "mode": res.mode,
                 "resolution": res.resolution,
                 "provenance": res.provenance,
             }
         )
+    for d in dirs:
+        if d.resolve() not in folders:
+            folders.append(d.resolve())
+    missing = _missing(groups, folders)
 
     def group_data(g: _Group) -> dict[str, Any]:
         combined = {m.name: _public(m.combine([p[m.name] for p in g.per_seq])) for m in metrics}
@@ -223,11 +382,13 @@ def evaluate(
         (k for k in (("hybrid", "full"), ("hybrid", "half")) if k in gdata), sorted(keys)[0]
     )
     modes: dict[str, Any] = {}
+    mode_groups: dict[str, _Group] = {}
     for mode in sorted(
         {k[0] for k in keys}, key=lambda m: (m not in MODES, MODES.index(m) if m in MODES else 0, m)
     ):
         k = (mode, "full") if (mode, "full") in gdata else (mode, "half")
         modes[mode] = gdata[k]
+        mode_groups[mode] = groups[k]
     timing: dict[str, Any] = {}
     for resn in ("full", "half"):
         cands = [k for k in keys if k[1] == resn]
@@ -240,10 +401,10 @@ def evaluate(
         )
         timing[resn] = {"mode": k[0], **gdata[k]["overall"]["metrics"].get("timing", {})}
 
-    ablation = _ablation(modes) if len(modes) > 1 else None
+    ablation = _ablation(modes, mode_groups, metrics) if len(modes) > 1 else None
     extra_inputs = [i["path"] for i in inputs]
     data: dict[str, Any] = {
-        "kind": "posetrack-evaluation",
+        "kind": KIND,
         "schema_version": SCHEMA_VERSION,
         "primary": {"mode": primary[0], "resolution": primary[1]},
         "overall": gdata[primary]["overall"],
@@ -253,6 +414,9 @@ def evaluate(
         "timing": timing,
         "ablation": ablation,
         "extrema_cost": dict(extrema_cost) if extrema_cost is not None else None,
+        "complete": not missing,
+        "missing": missing,
+        "warnings": warnings,
         "inputs": inputs,
         "provenance": make_provenance(command=command, config={}, inputs=extra_inputs),
         "stages": list(STAGES),
@@ -265,7 +429,10 @@ def evaluate(
     return report
 
 
-def _ablation(modes: Mapping[str, Any]) -> dict[str, Any]:
+def _ablation(
+    modes: Mapping[str, Any], mode_groups: Mapping[str, _Group], metrics: Sequence[Metric]
+) -> dict[str, Any]:
+    """The ablation table; its COMBINED row only over sequences present in every mode."""
     names: list[str] = []
     for m in modes.values():
         names.extend(n for n in m["sequences"] if n not in names)
@@ -278,15 +445,30 @@ def _ablation(modes: Mapping[str, Any]) -> dict[str, Any]:
             row[m] = None if s is None else s["mean_error_mm"]
             row[f"{m}_std"] = None if s is None else s["std_mm"]
         rows.append(row)
+    common = [n for n in names if all(n in mode_groups[m].names for m in cols)]
     comb: dict[str, Any] = {"sequence": "COMBINED"}
     for m in cols:
-        comb[m] = modes[m]["overall"]["mean_error_mm"]
-        comb[f"{m}_std"] = modes[m]["overall"]["std_mm"]
-    return {"columns": cols, "rows": rows, "combined": comb, "units": "mm"}
+        g = mode_groups[m]
+        if len(g.names) == len(common):  # the mode's own overall row
+            s = modes[m]["overall"]
+        else:
+            sub = [p for n, p in zip(g.names, g.per_seq, strict=True) if n in common]
+            s = _summary({mt.name: mt.combine([p[mt.name] for p in sub]) for mt in metrics})
+        comb[m] = s["mean_error_mm"]
+        comb[f"{m}_std"] = s["std_mm"]
+    return {
+        "columns": cols,
+        "rows": rows,
+        "combined": comb,
+        "combined_sequences": common,
+        "excluded_sequences": [n for n in names if n not in common],
+        "units": "mm",
+    }
 
 
 _SEQ_COLS = (
     "mean_error_mm",
+    "tracked_share",
     "std_mm",
     "median_mm",
     "p95_mm",
@@ -299,6 +481,8 @@ _SEQ_COLS = (
     "database_share",
     "n_tracked",
     "n_frames",
+    "n_untracked",
+    "n_no_person",
 )
 
 
@@ -390,20 +574,17 @@ def _csv(df: pd.DataFrame, regenerate: str) -> str:
 def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Path]:
     """Write the report files into ``out_dir`` (created), each atomically.
 
+    Every file is made in memory first, so that a failure writes nothing.
+
     Returns
     -------
     dict of str -> Path
         The files written (``report.json``, ``report.md``, the CSV tables, the figures).
     """
     out = Path(out_dir)
-    figs = out / "figures"
     data = report.data
-    written: dict[str, Path] = {}
     regen = f"made by: {data['provenance'].get('command') or 'posetrack.evaluation.evaluate'}"
-
-    def put_bytes(rel: str, b: bytes) -> None:
-        write_bytes_atomic(out / rel, b)
-        written[rel] = out / rel
+    files: dict[str, bytes] = {}
 
     # figures
     fig_links: dict[str, str] = {}
@@ -412,14 +593,11 @@ def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Pat
         if not me.get("available"):
             continue
         rel = f"figures/error_{_safe(name)}.png"
-        put_bytes(
-            rel,
-            plots.frame_error_png(
-                name,
-                me["frame_error_mm"],
-                s["metrics"].get("vote", {}).get("database_frames", []),
-                mean_error_mm=me.get("mean_error_mm"),
-            ),
+        files[rel] = plots.frame_error_png(
+            name,
+            me["frame_error_mm"],
+            s["metrics"].get("vote", {}).get("database_frames", []),
+            mean_error_mm=me.get("mean_error_mm"),
         )
         fig_links[f"per-frame error, {name}"] = rel
     ab = data.get("ablation")
@@ -427,19 +605,24 @@ def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Pat
         seqs = [r["sequence"] for r in ab["rows"]]
         means = {m: [r[m] for r in ab["rows"]] for m in ab["columns"]}
         stds = {m: [r[f"{m}_std"] for r in ab["rows"]] for m in ab["columns"]}
-        put_bytes("figures/ablation.png", plots.ablation_png(seqs, means, stds))
+        files["figures/ablation.png"] = plots.ablation_png(seqs, means, stds)
         fig_links["ablation (Fig. 5)"] = "figures/ablation.png"
     if data.get("extrema_cost"):
-        put_bytes("figures/extrema_cost.png", plots.extrema_cost_png(data["extrema_cost"]))
+        files["figures/extrema_cost.png"] = plots.extrema_cost_png(data["extrema_cost"])
         fig_links["extrema cost per n (Fig. 3)"] = "figures/extrema_cost.png"
-    figs.mkdir(parents=True, exist_ok=True)
 
     # tables
     for tname, df in report.tables.items():
-        put_bytes(f"{tname}.csv", _csv(df, regen).encode("utf-8"))
+        files[f"{tname}.csv"] = _csv(df, regen).encode("utf-8")
     text = json.dumps(data, sort_keys=True, indent=1, allow_nan=False, default=_json_default)
-    put_bytes("report.json", text.encode("utf-8"))
-    put_bytes("report.md", _markdown(report, fig_links, regen).encode("utf-8"))
+    files["report.json"] = text.encode("utf-8")
+    files["report.md"] = _markdown(report, fig_links, regen).encode("utf-8")
+
+    written: dict[str, Path] = {}
+    (out / "figures").mkdir(parents=True, exist_ok=True)
+    for rel, b in files.items():
+        write_bytes_atomic(out / rel, b)
+        written[rel] = out / rel
     return written
 
 
@@ -465,22 +648,61 @@ def _markdown(report: EvaluationReport, figs: Mapping[str, str], regen: str) -> 
         f"<!-- {regen} -->",
         "",
         f"Primary results: mode `{p['mode']}`, resolution `{p['resolution']}`. "
-        f"Average marker error (eq. 7): **{_fmt(ov['mean_error_mm'])} mm** "
-        f"(std {_fmt(ov['std_mm'])} mm); frames within 10 cm: {_fmt(ov['within_10cm_share'])}; "
-        f"feature accuracy: {_fmt(ov['feature_accuracy'])} (paper 0.861); "
-        f"database won {_fmt(ov['database_share'])} of {_fmt(ov['n_tracked'])} tracked frames.",
+        f"Average marker error (eq. 7, over the tracked frames): "
+        f"**{_fmt(ov['mean_error_mm'])} mm** (std {_fmt(ov['std_mm'])} mm); "
+        f"frames tracked: {_fmt(ov.get('n_tracked'))} of {_fmt(ov.get('n_frames'))} "
+        f"(share {_fmt(ov.get('tracked_share'))}; without a person: "
+        f"{_fmt(ov.get('n_no_person'))}); frames within 10 cm: "
+        f"{_fmt(ov['within_10cm_share'])}; feature accuracy: {_fmt(ov['feature_accuracy'])} "
+        f"(paper 0.861); database won {_fmt(ov['database_share'])} of the tracked frames.",
         "",
+    ]
+    if d.get("missing"):
+        parts += [
+            "## Incomplete inputs",
+            "",
+            "Missing below; each mode's numbers are over the sequences it has, the "
+            "ablation's COMBINED row over those every mode has.",
+            "",
+        ]
+        parts += [f"- {m['sequence']}: {m['reason']}" for m in d["missing"]]
+        parts += [""]
+    if d.get("warnings"):
+        parts += ["## Warnings", ""]
+        parts += [f"- {w}" for w in d["warnings"]]
+        parts += [""]
+    parts += [
         "## Per sequence",
         "",
-        "Errors in mm; `std/median/p95` over the visible marker errors, `frame_std` over "
-        "per-frame means; shares in [0, 1].",
+        "Errors in mm over the tracked frames; `tracked_share` of all frames, `n_untracked` "
+        "frames not tracked, `n_no_person` of them without a person; `std/median/p95` over "
+        "the visible marker errors, `frame_std` over per-frame means; shares in [0, 1].",
         "",
         _md_table(t["per_sequence"]),
         "",
     ]
     if "ablation" in t:
-        parts += ["## Ablation (Fig. 5), mean marker error, mm", "", _md_table(t["ablation"]), ""]
-    parts += ["## Run time per stage (Table 1), ms", "", _md_table(t["timing"]), ""]
+        parts += ["## Ablation (Fig. 5), mean marker error, mm", ""]
+        ab = d["ablation"]
+        if ab.get("excluded_sequences"):
+            parts += [
+                "COMBINED over "
+                + (", ".join(ab["combined_sequences"]) or "no sequence")
+                + " (the sequences every mode has; left out: "
+                + ", ".join(ab["excluded_sequences"])
+                + ").",
+                "",
+            ]
+        parts += [_md_table(t["ablation"]), ""]
+    parts += [
+        "## Run time per stage (Table 1), ms",
+        "",
+        "Over every frame after the first of each sequence (the first would carry the"
+        " one-off compilation of the numeric kernels).",
+        "",
+        _md_table(t["timing"]),
+        "",
+    ]
     parts += ["## Per joint, mean error, mm", "", _md_table(t["per_joint"]), ""]
     ec = d.get("extrema_cost")
     if ec:

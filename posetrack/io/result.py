@@ -1,11 +1,31 @@
 """Tracking results: one HDF5 file per tracked sequence (``posetrack track``).
 
 The layout is documented in ``datasets/FORMAT.md`` ("Tracking result").
+
+Reading (:func:`read_result`) validates everything a report is computed from, so that a
+damaged or degenerate file fails with one line (:class:`ResultError`, naming the file,
+the attribute or dataset and, where there is one, the frame) instead of being scored:
+unknown ``mode`` or ``resolution``, missing or non-JSON attributes, misshapen or
+non-numeric datasets, NaN or inf where a tracked frame needs a number, values beyond
+:data:`MAX_ABS_VALUE`, a ``winner`` that contradicts ``tracked``.
+
+A result records the sequence it was made from three ways: ``sequence_file`` (the path
+as given to ``posetrack track``, relative to the folder it ran in), ``sequence_file_rel``
+(relative to the result file's folder, so that it resolves from anywhere) and
+``sequence_sha256`` (the file's SHA-256 when it was tracked; older files have it in the
+provenance only).  :func:`locate_sequence` finds the file again and says whether its
+bytes are still those that were tracked.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
+import re
+import tempfile
+from collections.abc import Iterator, Mapping, MutableMapping
+from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -16,16 +36,38 @@ from numpy.typing import NDArray
 
 from posetrack.body.skeleton import JOINT_NAMES, N_DOF, N_JOINTS, dof_names
 from posetrack.errors import InputFileError
-from posetrack.io.atomic import atomic_path
+from posetrack.io.atomic import atomic_path, output_error, remove_stale_temp_files, temp_prefix
+from posetrack.provenance import file_sha256
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["STAGES", "ResultError", "TrackResult", "read_result", "write_result"]
+__all__ = [
+    "MAX_ABS_VALUE",
+    "MODES",
+    "RESOLUTIONS",
+    "STAGES",
+    "ResultError",
+    "SequenceLocation",
+    "TrackResult",
+    "locate_sequence",
+    "read_result",
+    "tracking_folder",
+    "write_result",
+]
 
 SCHEMA_VERSION = 1
 KIND = "posetrack-track-result"
 #: The timing columns, in order.
 STAGES = ("prep", "local_opt", "extrema", "lookup", "voting")
+#: The tracker's modes (paper Fig. 5 ablations) and resolutions.
+MODES = ("hybrid", "local", "db")
+RESOLUTIONS = ("full", "half")
+#: Largest magnitude a finite value of a result may have (metres, radians, ms): anything
+#: beyond it is a damaged file, not a pose.
+MAX_ABS_VALUE = 1e6
+
+_SHA256 = re.compile(r"[0-9a-f]{64}")
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 class ResultError(InputFileError):
@@ -40,7 +82,8 @@ class TrackResult:
     ----------
     sequence_name : str
     sequence_file : str
-        The sequence file that was tracked.
+        The sequence file that was tracked, as given to the tracker (relative paths are
+        relative to the folder it ran in).
     mode : {"hybrid", "local", "db"}
     resolution : {"full", "half"}
     theta : (F, N_DOF) float64
@@ -65,6 +108,12 @@ class TrackResult:
     config : dict
         The resolved configuration.
     provenance : dict
+    sequence_sha256 : str or None
+        SHA-256 of the sequence file when it was tracked; ``None`` where not recorded
+        (:func:`write_result` then takes it from the provenance, if it is there).
+    sequence_file_rel : str or None
+        The sequence file relative to the result file's folder; ``None`` lets
+        :func:`write_result` compute it from ``sequence_file``.
     """
 
     sequence_name: str
@@ -82,23 +131,125 @@ class TrackResult:
     extra: dict[str, NDArray[Any]] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
     provenance: dict[str, Any] = field(default_factory=dict)
+    sequence_sha256: str | None = None
+    sequence_file_rel: str | None = None
 
     @property
     def n_frames(self) -> int:
         return int(self.theta.shape[0])
 
+    @property
+    def n_tracked(self) -> int:
+        """Frames tracked."""
+        return int(np.count_nonzero(self.tracked))
 
-def write_result(res: TrackResult, path: str | Path) -> None:
-    """Write a result file atomically."""
-    with (
-        atomic_path(path, suffix=".h5.tmp") as tmp,
-        h5py.File(tmp, "w", libver=("v110", "v110")) as h5,
-    ):
+    @property
+    def recorded_sequence_sha256(self) -> str | None:
+        """The SHA-256 of the tracked sequence: the attribute, else from the provenance.
+
+        The provenance's input whose ``path`` equals :attr:`sequence_file` is taken.
+        """
+        if self.sequence_sha256 is not None:
+            return self.sequence_sha256
+        return _provenance_sha256(self.provenance, self.sequence_file)
+
+
+def _provenance_sha256(provenance: Mapping[str, Any], sequence_file: str) -> str | None:
+    inputs = provenance.get("inputs")
+    if not isinstance(inputs, list):
+        return None
+    for entry in inputs:
+        if not isinstance(entry, dict) or entry.get("path") != sequence_file:
+            continue
+        sha = entry.get("sha256")
+        if isinstance(sha, str) and _SHA256.fullmatch(sha):
+            return sha
+    return None
+
+
+# ---------------------------------------------------------------------------------------
+# writing
+
+
+@contextlib.contextmanager
+def _exclusive_path(target: Path, suffix: str) -> Iterator[Path]:
+    """Like :func:`~posetrack.io.atomic.atomic_path`, but never replaces ``target``.
+
+    The finished temporary file (named and cleaned up as ``atomic_path`` does) is
+    hard-linked to ``target``, an atomic exclusive create; where the file system has no
+    hard links, ``target`` is created with ``O_EXCL`` and then replaced.  A ``target``
+    that exists, or appears meanwhile, is a :class:`ResultError`.
+    """
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise output_error(target, exc) from None
+    if target.exists():
+        raise ResultError(target, _EXISTS)
+    remove_stale_temp_files(target.parent)
+    try:
+        fd, tmp_name = tempfile.mkstemp(prefix=temp_prefix(target), suffix=suffix,
+                                        dir=target.parent)  # fmt: skip
+    except OSError as exc:
+        raise output_error(target, exc) from None
+    tmp = Path(tmp_name)
+    try:
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        yield tmp
+        try:
+            os.link(tmp, target)
+        except FileExistsError:
+            raise ResultError(target, _EXISTS) from None
+        except OSError:  # no hard links here: reserve the name, then move onto it
+            try:
+                os.close(os.open(target, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666 & ~umask))
+            except FileExistsError:
+                raise ResultError(target, _EXISTS) from None
+            os.replace(tmp, target)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+
+
+_EXISTS = "the result file exists already (another input or run); use --overwrite to replace it"
+
+
+def write_result(res: TrackResult, path: str | Path, *, overwrite: bool = True) -> None:
+    """Write a result file atomically.
+
+    Parameters
+    ----------
+    res : TrackResult
+    path : str or Path
+    overwrite : bool
+        Replace an existing file (default).  With ``False`` the file is created
+        exclusively: a file that exists, or appears while writing, is a
+        :class:`ResultError` and is left untouched.
+
+    Notes
+    -----
+    ``sequence_file_rel`` is written as given, else computed from ``sequence_file``
+    (taken relative to the current folder); ``sequence_sha256`` as given, else from the
+    provenance.
+    """
+    dest = Path(path)
+    rel = res.sequence_file_rel
+    if rel is None:
+        rel = os.path.relpath(os.path.abspath(res.sequence_file), os.path.abspath(dest.parent))
+    sha = res.recorded_sequence_sha256
+    paths = atomic_path(dest, suffix=".h5.tmp") if overwrite else _exclusive_path(dest, ".h5.tmp")
+    with paths as tmp, h5py.File(tmp, "w", libver=("v110", "v110")) as h5:
         a = h5.attrs
         a["kind"] = KIND
         a["schema_version"] = SCHEMA_VERSION
         a["sequence_name"] = res.sequence_name
         a["sequence_file"] = res.sequence_file
+        a["sequence_file_rel"] = rel
+        if sha is not None:
+            a["sequence_sha256"] = sha
         a["mode"] = res.mode
         a["resolution"] = res.resolution
         a["joint_names"] = json.dumps(list(JOINT_NAMES))
@@ -126,51 +277,383 @@ def write_result(res: TrackResult, path: str | Path) -> None:
             g.create_dataset(k, data=res.extra[k], track_times=False)
 
 
-def _ds(h5: h5py.File, path: Path, name: str, shape: tuple[int | None, ...]) -> NDArray[Any]:
+# ---------------------------------------------------------------------------------------
+# reading
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def _attr_str(h5: h5py.File, p: Path, name: str, *, required: bool = True) -> str | None:
+    if name not in h5.attrs:
+        if required:
+            raise ResultError(p, f"missing attribute '{name}'")
+        return None
+    v = h5.attrs[name]
+    if isinstance(v, bytes | np.bytes_):
+        try:
+            v = bytes(v).decode("utf-8")
+        except UnicodeDecodeError:
+            raise ResultError(p, f"attribute '{name}' is not UTF-8 text") from None
+    if not isinstance(v, str):
+        raise ResultError(p, f"attribute '{name}' is not a string")
+    try:
+        v.encode("utf-8")
+    except UnicodeEncodeError:
+        raise ResultError(p, f"attribute '{name}' is not UTF-8 text") from None
+    if _CONTROL.search(v):
+        raise ResultError(p, f"attribute '{name}' holds control characters")
+    return str(v)
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"{name} is not a number")
+
+
+def _attr_json(h5: h5py.File, p: Path, name: str) -> dict[str, Any]:
+    text = _attr_str(h5, p, name)
+    assert text is not None
+    try:
+        value = json.loads(text, parse_constant=_reject_constant)
+    except (ValueError, RecursionError) as exc:
+        raise ResultError(p, f"attribute '{name}' is not valid JSON ({_one_line(exc)})") from None
+    if not isinstance(value, dict):
+        raise ResultError(p, f"attribute '{name}' is not a JSON object")
+    return value
+
+
+def _ds(
+    h5: h5py.Group,
+    p: Path,
+    name: str,
+    shape: tuple[int | None, ...],
+    kinds: str = "fiu",
+) -> NDArray[Any]:
     if name not in h5:
-        raise ResultError(path, f"missing dataset '{name}'")
+        raise ResultError(p, f"missing dataset '{name}'")
     d = h5[name]
+    if not isinstance(d, h5py.Dataset):
+        raise ResultError(p, f"'{name}' is not a dataset")
     if len(d.shape) != len(shape) or any(
         w is not None and g != w for g, w in zip(d.shape, shape, strict=True)
     ):
-        raise ResultError(path, f"dataset '{name}' has shape {d.shape}, expected {shape}")
-    out: NDArray[Any] = d[()]
+        raise ResultError(p, f"dataset '{name}' has shape {d.shape}, expected {shape}")
+    if d.dtype.kind not in kinds:
+        raise ResultError(p, f"dataset '{name}' has dtype {d.dtype}, expected numbers")
+    try:
+        out: NDArray[Any] = np.asarray(d[()])
+    except (OSError, ValueError, TypeError, RuntimeError) as exc:
+        raise ResultError(p, f"dataset '{name}' cannot be read ({_one_line(exc)})") from None
     return out
 
 
+def _check_values(
+    p: Path, name: str, a: FloatArray, tracked: NDArray[np.bool_], *, nan_in_tracked: bool
+) -> None:
+    """No inf, nothing beyond MAX_ABS_VALUE; NaN in tracked frames only if allowed."""
+    flat = a.reshape(a.shape[0], -1)
+    with np.errstate(invalid="ignore"):
+        bad = np.isinf(flat) | (np.abs(np.nan_to_num(flat)) > MAX_ABS_VALUE)
+    if bad.any():
+        k = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise ResultError(p, f"dataset '{name}' holds an infinite or absurd value", frame=k)
+    if not nan_in_tracked:
+        nan = np.isnan(flat).any(axis=1) & tracked
+        if nan.any():
+            k = int(np.flatnonzero(nan)[0])
+            raise ResultError(p, f"dataset '{name}' holds NaN in a tracked frame", frame=k)
+
+
 def read_result(path: str | Path) -> TrackResult:
-    """Read and validate a result file (one-line :class:`ResultError` on any problem)."""
+    """Read and validate a result file.
+
+    Raises
+    ------
+    ResultError
+        One line naming the file, and the attribute, dataset and frame where there is
+        one, on any problem (module docstring).
+    """
     p = Path(path)
     if not p.is_file():
         raise ResultError(p, "no such result file")
     try:
         h5 = h5py.File(p, "r")
     except OSError as exc:
-        raise ResultError(p, f"not a readable HDF5 file ({exc})") from exc
-    with h5:
-        if h5.attrs.get("kind") != KIND:
-            raise ResultError(p, "not a posetrack tracking result (attribute 'kind')")
-        if int(h5.attrs.get("schema_version", -1)) != SCHEMA_VERSION:
-            raise ResultError(p, f"schema_version {h5.attrs.get('schema_version')} not supported")
-        theta = _ds(h5, p, "theta", (None, N_DOF)).astype(np.float64)
-        f = theta.shape[0]
-        joints = _ds(h5, p, "joints", (f, N_JOINTS, 3))
-        markers = _ds(h5, p, "markers", (f, None, 3))
-        extra = {k: v[()] for k, v in h5["extra"].items()} if "extra" in h5 else {}
-        return TrackResult(
-            sequence_name=str(h5.attrs["sequence_name"]),
-            sequence_file=str(h5.attrs["sequence_file"]),
-            mode=str(h5.attrs["mode"]),
-            resolution=str(h5.attrs["resolution"]),
-            theta=theta,
-            joints_cam=joints.astype(np.float64),
-            markers_cam=markers.astype(np.float64),
-            winner=_ds(h5, p, "winner", (f,)).astype(np.int8),
-            vote_m=_ds(h5, p, "vote", (f, 2)).astype(np.float64),
-            extrema_cam=_ds(h5, p, "extrema", (f, None, 3)).astype(np.float64),
-            tracked=_ds(h5, p, "tracked", (f,)).astype(bool),
-            timing_ms=_ds(h5, p, "timing_ms", (f, len(STAGES))).astype(np.float64),
-            extra=extra,
-            config=json.loads(h5.attrs["config"]),
-            provenance=json.loads(h5.attrs["provenance"]),
+        raise ResultError(p, f"not a readable HDF5 file ({_one_line(exc)})") from exc
+    try:
+        with h5:
+            return _read(h5, p)
+    except ResultError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError, AttributeError) as exc:
+        raise ResultError(p, f"damaged file ({_one_line(exc)})") from None
+
+
+def _read(h5: h5py.File, p: Path) -> TrackResult:
+    if _attr_str(h5, p, "kind", required=False) != KIND:
+        raise ResultError(p, "not a posetrack tracking result (attribute 'kind')")
+    ver = h5.attrs.get("schema_version")
+    if isinstance(ver, bool | np.bool_) or not isinstance(ver, int | np.integer):
+        shown = " ".join(repr(ver).split())
+        shown = shown if len(shown) <= 40 else shown[:37] + "..."
+        raise ResultError(p, f"attribute 'schema_version' is {shown}, not an integer")
+    if int(ver) != SCHEMA_VERSION:
+        raise ResultError(p, f"schema_version {int(ver)} not supported")
+    name = _attr_str(h5, p, "sequence_name")
+    seq_file = _attr_str(h5, p, "sequence_file")
+    mode = _attr_str(h5, p, "mode")
+    resolution = _attr_str(h5, p, "resolution")
+    assert name is not None and seq_file is not None
+    if mode not in MODES:
+        raise ResultError(p, f"attribute 'mode' is {mode!r}, not one of {', '.join(MODES)}")
+    if resolution not in RESOLUTIONS:
+        raise ResultError(
+            p, f"attribute 'resolution' is {resolution!r}, not one of {', '.join(RESOLUTIONS)}"
         )
+    rel = _attr_str(h5, p, "sequence_file_rel", required=False)
+    sha = _attr_str(h5, p, "sequence_sha256", required=False)
+    if sha is not None and not _SHA256.fullmatch(sha):
+        raise ResultError(p, "attribute 'sequence_sha256' is not a SHA-256 (64 hex digits)")
+    config = _attr_json(h5, p, "config")
+    provenance = _attr_json(h5, p, "provenance")
+
+    theta = _ds(h5, p, "theta", (None, N_DOF)).astype(np.float64)
+    f = theta.shape[0]
+    if f == 0:
+        raise ResultError(p, "dataset 'theta' holds no frames")
+    joints = _ds(h5, p, "joints", (f, N_JOINTS, 3)).astype(np.float64)
+    markers = _ds(h5, p, "markers", (f, None, 3)).astype(np.float64)
+    winner_raw = _ds(h5, p, "winner", (f,), "iu")
+    tracked_raw = _ds(h5, p, "tracked", (f,), "biu")
+    vote = _ds(h5, p, "vote", (f, 2)).astype(np.float64)
+    extrema = _ds(h5, p, "extrema", (f, None, 3)).astype(np.float64)
+    timing = _ds(h5, p, "timing_ms", (f, len(STAGES))).astype(np.float64)
+    if extrema.shape[1] < 5:
+        raise ResultError(p, f"dataset 'extrema' has shape {extrema.shape}, expected ({f}, >=5, 3)")
+
+    if not np.isin(tracked_raw, (0, 1)).all():
+        k = int(np.flatnonzero(~np.isin(tracked_raw, (0, 1)))[0])
+        raise ResultError(p, "dataset 'tracked' holds a value other than true/false", frame=k)
+    tracked = tracked_raw.astype(bool)
+    if not np.isin(winner_raw, (-1, 0, 1)).all():
+        k = int(np.flatnonzero(~np.isin(winner_raw, (-1, 0, 1)))[0])
+        raise ResultError(p, "dataset 'winner' holds a value other than -1, 0, 1", frame=k)
+    winner = winner_raw.astype(np.int8)
+    clash = (winner == -1) == tracked
+    if clash.any():
+        k = int(np.flatnonzero(clash)[0])
+        what = "tracked but 'winner' is -1" if tracked[k] else "not tracked but has a winner"
+        raise ResultError(p, f"frame {what}", frame=k)
+
+    _check_values(p, "theta", theta, tracked, nan_in_tracked=False)
+    _check_values(p, "joints", joints, tracked, nan_in_tracked=False)
+    _check_values(p, "markers", markers, tracked, nan_in_tracked=True)
+    _check_values(p, "vote", vote, tracked, nan_in_tracked=True)
+    _check_values(p, "extrema", extrema, tracked, nan_in_tracked=True)
+    _check_values(p, "timing_ms", timing, tracked, nan_in_tracked=False)
+    if np.isnan(timing).any() or (timing < 0).any():
+        k = int(np.flatnonzero((np.isnan(timing) | (timing < 0)).any(axis=1))[0])
+        raise ResultError(p, "dataset 'timing_ms' holds NaN or a negative time", frame=k)
+    # a marker is NaN in every tracked frame (the sequence has no vertex for it) or in none
+    if markers.shape[1] and tracked.any():
+        nan = np.isnan(markers[tracked]).any(axis=2)  # (T, M)
+        mixed = nan.any(axis=0) & ~nan.all(axis=0)
+        if mixed.any():
+            j = int(np.flatnonzero(mixed)[0])
+            k = int(np.flatnonzero(tracked)[np.flatnonzero(nan[:, j])[0]])
+            raise ResultError(p, f"dataset 'markers' holds NaN for marker {j} in a tracked frame",
+                              frame=k)  # fmt: skip
+
+    extra: dict[str, NDArray[Any]] = {}
+    if "extra" in h5:
+        g = h5["extra"]
+        if not isinstance(g, h5py.Group):
+            raise ResultError(p, "'extra' is not a group")
+        for k_name in g:
+            obj = g[k_name]
+            if not isinstance(obj, h5py.Dataset):
+                raise ResultError(p, f"'extra/{k_name}' is not a dataset")
+            extra[str(k_name)] = _ds(h5, p, f"extra/{k_name}", (None,) * obj.ndim, "biuf")
+    if "n_points" in extra:
+        n_pts = extra["n_points"]
+        if n_pts.shape != (f,) or n_pts.dtype.kind not in "iu" or (n_pts < 0).any():
+            raise ResultError(p, f"dataset 'extra/n_points' must be ({f},) counts >= 0")
+    return TrackResult(
+        sequence_name=name,
+        sequence_file=seq_file,
+        mode=mode,
+        resolution=resolution,
+        theta=theta,
+        joints_cam=joints,
+        markers_cam=markers,
+        winner=winner,
+        vote_m=vote,
+        extrema_cam=extrema,
+        tracked=tracked,
+        timing_ms=timing,
+        extra=extra,
+        config=config,
+        provenance=provenance,
+        sequence_sha256=sha,
+        sequence_file_rel=rel,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# finding the tracked sequence again
+
+
+@dataclass(frozen=True)
+class SequenceLocation:
+    """Where the sequence of a result was found (:func:`locate_sequence`).
+
+    Attributes
+    ----------
+    path : Path
+        The sequence file.
+    sha256 : str or None
+        Its SHA-256 now (``None`` when the result records none, so nothing was hashed).
+    recorded_sha256 : str or None
+        The SHA-256 the result records for the sequence it was tracked on.
+    """
+
+    path: Path
+    sha256: str | None
+    recorded_sha256: str | None
+
+    @property
+    def changed(self) -> bool:
+        """True when the file's bytes differ from those that were tracked."""
+        return self.recorded_sha256 is not None and self.sha256 != self.recorded_sha256
+
+    def change(self) -> str:
+        """What changed, for a message: ``"tracked on a sequence with SHA-256 … but …"``."""
+        return (
+            f"tracked on a sequence with SHA-256 {str(self.recorded_sha256)[:12]}..., but "
+            f"{self.path} has {str(self.sha256)[:12]}...: it changed since"
+        )
+
+    @property
+    def verified(self) -> bool:
+        """True when the file is byte for byte the sequence that was tracked."""
+        return self.recorded_sha256 is not None and self.sha256 == self.recorded_sha256
+
+
+def _candidates(
+    result_path: Path, res: TrackResult, search_dirs: SequenceABC[Path]
+) -> Iterator[Path]:
+    given = Path(res.sequence_file)
+    for d in search_dirs:
+        yield d / given.name
+        if res.sequence_file_rel is not None:
+            yield d / Path(res.sequence_file_rel).name
+    if res.sequence_file_rel is not None:  # normalised as it was computed (os.path.relpath)
+        yield Path(os.path.normpath(result_path.parent / res.sequence_file_rel))
+    yield given
+    yield result_path.parent / given
+    yield result_path.parent / given.name
+
+
+def locate_sequence(
+    result_path: str | Path,
+    res: TrackResult,
+    *,
+    search_dirs: SequenceABC[str | Path] = (),
+    hashes: MutableMapping[Path, str] | None = None,
+) -> SequenceLocation:
+    """Find the sequence file a result was tracked on.
+
+    Candidates, in order: in each of ``search_dirs`` the file of the recorded name; the
+    recorded path relative to the result file (``sequence_file_rel``); the path as given
+    to the tracker (``sequence_file``, relative to the current folder); the legacy
+    guesses beside the result file; and last every ``*.h5`` file in ``search_dirs``
+    (moved and renamed sequences, found by their hash).  When the result records the
+    sequence's SHA-256 the first candidate with that hash is taken, else the first
+    candidate that exists (then :attr:`SequenceLocation.changed` is true).  Without a
+    recorded hash the first existing candidate is taken.
+
+    Parameters
+    ----------
+    result_path : str or Path
+        The result file (relative paths in it resolve against its folder).
+    res : TrackResult
+        The result, as read from ``result_path``.
+    search_dirs : paths
+        Folders to look in first (``--sequences``).
+    hashes : mutable mapping, optional
+        A cache of file hashes (resolved path -> SHA-256), shared between calls.
+
+    Returns
+    -------
+    SequenceLocation
+
+    Raises
+    ------
+    ResultError
+        No candidate exists (the message names the recorded path).
+    """
+    rp = Path(result_path)
+    dirs = [Path(d) for d in search_dirs]
+    cache: MutableMapping[Path, str] = hashes if hashes is not None else {}
+    want = res.recorded_sequence_sha256
+
+    def sha(path: Path) -> str:
+        key = path.resolve()
+        if key not in cache:
+            cache[key] = file_sha256(path)
+        return cache[key]
+
+    seen: set[Path] = set()
+    first: Path | None = None
+
+    def consider(cands: Iterator[Path]) -> Path | None:
+        nonlocal first
+        for c in cands:
+            if not c.is_file() or c.resolve() in seen:
+                continue
+            seen.add(c.resolve())
+            if want is None:
+                return c
+            if first is None:
+                first = c
+            if sha(c) == want:
+                return c
+        return None
+
+    found = consider(_candidates(rp, res, dirs))
+    if found is None and want is not None:
+        found = consider(iter([f for d in dirs if d.is_dir() for f in sorted(d.glob("*.h5"))]))
+    if found is not None:
+        return SequenceLocation(found, None if want is None else sha(found), want)
+    if first is not None:
+        return SequenceLocation(first, sha(first), want)
+    where = f" (nor in {', '.join(str(d) for d in dirs)})" if dirs else ""
+    raise ResultError(rp, f"its sequence file '{res.sequence_file}' does not exist{where}")
+
+
+def tracking_folder(result_path: str | Path, res: TrackResult) -> Path | None:
+    """The folder ``posetrack track`` ran in, inferred from the two recorded paths.
+
+    ``sequence_file`` is relative to that folder and ``sequence_file_rel`` to the result
+    file's, so the folder is what remains of ``<result folder>/<sequence_file_rel>`` once
+    ``sequence_file`` is taken off its end.  Other relative paths of the provenance (the
+    database) resolve against it.
+
+    Returns
+    -------
+    Path or None
+        ``None`` when ``sequence_file`` is absolute, ``sequence_file_rel`` is not
+        recorded, or the two do not end alike.  For example a result
+        ``/w/out/res/kick.hybrid.h5`` with ``sequence_file`` ``seqs/kick.h5`` and
+        ``sequence_file_rel`` ``../../seqs/kick.h5`` was tracked in ``/w``.
+    """
+    given = Path(res.sequence_file)
+    if given.is_absolute() or res.sequence_file_rel is None:
+        return None
+    full = Path(os.path.normpath(Path(result_path).absolute().parent / res.sequence_file_rel))
+    parts = Path(os.path.normpath(given)).parts
+    if not parts or ".." in parts or full.parts[-len(parts) :] != parts:
+        return None
+    return Path(*full.parts[: -len(parts)])

@@ -21,6 +21,7 @@ def _report(
     config: dict[str, Any] | None = None,
 ) -> Path:
     data: dict[str, Any] = {
+        "kind": "posetrack-evaluation",
         "overall": {"mean_error_mm": overall, "frames": 100},
         "sequences": {n: {"mean_error_mm": v, "max_error_mm": 2 * v} for n, v in seqs.items()},
         "schema_version": 1,
@@ -34,6 +35,8 @@ def _report(
 
 
 CFG = {"tracker": {"mode": "hybrid", "k": 5}}
+#: The keys every report starts with (a report of schema 1), as JSON text.
+HEAD = '"kind": "posetrack-evaluation", "schema_version": 1'
 
 
 def test_within_tolerance_exits_0(tmp_path: Path, runner: CliRunner) -> None:
@@ -108,8 +111,8 @@ def test_null_sequence_error_is_not_compared(tmp_path: Path) -> None:
     a = _report(tmp_path / "a.json", 50.0, {"walk": 40.0, "real": 30.0})
     b = tmp_path / "b.json"
     b.write_text(
-        '{"overall": {"mean_error_mm": 50.0}, "sequences": {"walk": {"mean_error_mm": 40.0},'
-        ' "real": {"mean_error_mm": null}}}'
+        "{" + HEAD + ', "overall": {"mean_error_mm": 50.0}, "sequences": {"walk": '
+        '{"mean_error_mm": 40.0}, "real": {"mean_error_mm": null}}}'
     )
     cmp = compare_reports(a, b)
     assert not cmp.regressed
@@ -134,10 +137,13 @@ def test_markdown_written(tmp_path: Path, runner: CliRunner) -> None:
     ("content", "needle"),
     [
         ("{not json", "not valid JSON"),
-        ('{"sequences": {}}', "overall.mean_error_mm"),
-        ('{"overall": {"mean_error_mm": 1}}', "'sequences'"),
-        ('{"overall": {"mean_error_mm": 1}, "sequences": {"w": {}}}', "sequences.w.mean_error_mm"),
-        ('{"overall": {"mean_error_mm": "x"}, "sequences": {}}', "finite number"),
+        ("{" + HEAD + ', "sequences": {}}', "overall.mean_error_mm"),
+        ("{" + HEAD + ', "overall": {"mean_error_mm": 1}}', "'sequences'"),
+        (
+            "{" + HEAD + ', "overall": {"mean_error_mm": 1}, "sequences": {"w": {}}}',
+            "sequences.w.mean_error_mm",
+        ),
+        ("{" + HEAD + ', "overall": {"mean_error_mm": "x"}, "sequences": {}}', "finite number"),
         ("[1, 2]", "not a JSON object"),
     ],
 )
@@ -160,3 +166,85 @@ def test_missing_file(tmp_path: Path, runner: CliRunner) -> None:
     r = runner.invoke(cli, ["compare", str(good), str(tmp_path / "nope.json")])
     assert r.exit_code == 2
     assert "no such report file" in r.output
+
+
+@pytest.mark.parametrize(
+    ("change", "needle"),
+    [
+        ({"kind": "posetrack-synth-manifest"}, "not a posetrack evaluation report ('kind' is "),
+        ({"kind": None}, "not a posetrack evaluation report ('kind' is None)"),
+        ({"schema_version": 99}, "schema_version 99 not supported (this posetrack reads 1, 2)"),
+        ({"schema_version": "2"}, "schema_version '2' not supported"),
+        ({"schema_version": None}, "missing required key 'schema_version'"),
+    ],
+)
+def test_a_report_of_another_kind_or_schema_is_refused(
+    tmp_path: Path, runner: CliRunner, change: dict[str, Any], needle: str
+) -> None:
+    good = _report(tmp_path / "a.json", 50.0, {"walk": 40.0})
+    bad = _report(tmp_path / "bad.json", 50.0, {"walk": 40.0})  # no regression by numbers
+    data = json.loads(bad.read_text())
+    data.update(change)
+    data = {k: v for k, v in data.items() if v is not None}
+    bad.write_text(json.dumps(data))
+    r = runner.invoke(cli, ["compare", str(good), str(bad)])
+    assert r.exit_code == 2, r.output  # it said "no regression" before
+    lines = [ln for ln in r.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and f"bad.json: {needle}" in lines[0], r.output
+
+
+def test_a_report_folder_stands_for_its_report_json(tmp_path: Path, runner: CliRunner) -> None:
+    (tmp_path / "base").mkdir()
+    (tmp_path / "new").mkdir()
+    _report(tmp_path / "base" / "report.json", 50.0, {"walk": 40.0})
+    _report(tmp_path / "new" / "report.json", 53.0, {"walk": 43.0})
+    r = runner.invoke(cli, ["compare", str(tmp_path / "base"), str(tmp_path / "new")])
+    assert r.exit_code == 1, r.output
+    assert "regression beyond tolerance: overall, walk" in r.output
+    r = runner.invoke(cli, ["compare", str(tmp_path / "base"), str(tmp_path)])
+    assert r.exit_code == 2
+    assert "the folder holds no report.json" in r.output
+
+
+def test_tracking_fewer_frames_is_a_regression(tmp_path: Path, runner: CliRunner) -> None:
+    # errors count tracked frames only: a smaller error over fewer frames must not pass
+    a = _report(tmp_path / "a.json", 50.0, {"walk": 40.0})
+    b = _report(tmp_path / "b.json", 45.0, {"walk": 35.0})
+    for path, n in ((a, 100), (b, 90)):
+        data = json.loads(path.read_text())
+        data["overall"].update({"n_tracked": n, "n_frames": 100})
+        path.write_text(json.dumps(data))
+    r = runner.invoke(cli, ["compare", str(a), str(b)])
+    assert r.exit_code == 1, r.output
+    assert "regression beyond tolerance: tracked_share" in r.output
+    cmp = compare_reports(a, b)
+    assert cmp.tracked_share is not None and cmp.tracked_share.delta == pytest.approx(-10.0)
+    assert not compare_reports(a, b, tolerance_tracked_pct=10.5).regressed
+
+
+def test_a_sequence_with_no_frame_tracked_is_a_regression(tmp_path: Path) -> None:
+    a = _report(tmp_path / "a.json", 50.0, {"walk": 40.0, "kick": 60.0})
+    b = tmp_path / "b.json"
+    b.write_text(
+        "{" + HEAD + ', "overall": {"mean_error_mm": 40.0}, "sequences": {"walk": '
+        '{"mean_error_mm": 40.0}, "kick": {"mean_error_mm": null, "n_tracked": 0, '
+        '"n_frames": 60}}}'
+    )
+    cmp = compare_reports(a, b)
+    assert cmp.regressed
+    assert [(d.name, d.status) for d in cmp.regressions] == [
+        ("kick", "REGRESSED (no frame tracked)")
+    ]
+
+
+def test_an_incomplete_new_report_is_a_warning(tmp_path: Path, runner: CliRunner) -> None:
+    a = _report(tmp_path / "a.json", 50.0, {"walk": 40.0})
+    b = _report(tmp_path / "b.json", 50.0, {"walk": 40.0})
+    data = json.loads(b.read_text())
+    data.update({"schema_version": 2, "complete": False,
+                 "missing": [{"sequence": "kick", "reason": "no local/full result"}]})  # fmt: skip
+    b.write_text(json.dumps(data))
+    r = runner.invoke(cli, ["compare", str(a), str(b)])
+    assert r.exit_code == 0, r.output
+    assert "warning: the new report's inputs were incomplete (1 missing): kick: no local/full" \
+        in r.stderr  # fmt: skip

@@ -185,3 +185,35 @@ def test_feature_accuracy_excludes_frames_with_a_target_outside_the_image() -> N
     assert (out["n_frames"], out["n_correct"], out["n_outside_image"]) == (2, 2, 1)
     both = FeatureAccuracy().combine([out, out])
     assert both["n_frames"] == 4 and both["n_outside_image"] == 2
+
+
+def test_timing_leaves_out_the_first_frame_of_each_result() -> None:
+    """Table 1 skips each result's first frame (the one that would carry the kernels'
+    compilation): 1,000 ms there must not reach the mean."""
+    from posetrack.evaluation.metrics import Timing
+
+    def result(first_ms: float, rest_ms: float) -> TrackResult:
+        t = np.full((4, len(STAGES)), rest_ms)
+        t[0] = first_ms
+        return TrackResult(
+            sequence_name="t",
+            sequence_file="t.h5",
+            mode="hybrid",
+            resolution="full",
+            theta=np.zeros((4, N_DOF)),
+            joints_cam=np.zeros((4, 20, 3)),
+            markers_cam=np.zeros((4, 0, 3)),
+            winner=np.zeros(4, dtype=np.int8),
+            vote_m=np.zeros((4, 2)),
+            extrema_cam=np.zeros((4, 20, 3)),
+            tracked=np.ones(4, dtype=bool),
+            timing_ms=t,
+        )
+
+    a = Timing().compute(None, result(1000.0, 1.0))  # type: ignore[arg-type]
+    b = Timing().compute(None, result(1000.0, 3.0))  # type: ignore[arg-type]
+    assert a["frames"] == 3
+    assert a["table"]["total"]["mean_ms"] == pytest.approx(len(STAGES) * 1.0)
+    both = Timing().combine([a, b])
+    assert both["table"]["total"]["mean_ms"] == pytest.approx(len(STAGES) * 2.0)
+    assert both["table"]["total"]["median_ms"] == pytest.approx(len(STAGES) * 2.0)

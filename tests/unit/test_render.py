@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
+import shutil
 from pathlib import Path
 
+import h5py
 import numpy as np
 import pytest
 from click.testing import CliRunner
@@ -16,9 +18,9 @@ from posetrack.config import Config
 from posetrack.database.build import build_database
 from posetrack.database.store import read_database, write_database
 from posetrack.io.result import read_result, write_result
-from posetrack.io.sequence import write_sequence
+from posetrack.io.sequence import read_sequence, write_sequence
 from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
-from posetrack.provenance import make_provenance
+from posetrack.provenance import file_sha256, make_provenance
 from posetrack.render import (
     BodyModel,
     FrameRangeError,
@@ -155,3 +157,67 @@ def test_bad_range_exits_2(tracked: tuple[Path, Path], tmp_path: Path, runner: C
     assert len(errors) == 1, r.output
     assert "--frames" in errors[0] and "0 <= A < B <= 4" in errors[0]
     assert not (tmp_path / "o").exists()
+
+
+def _moved_copy(res_path: Path, moved: Path, gone: Path) -> None:
+    """A copy of the result whose sequence is recorded at ``gone`` (and by its SHA-256)."""
+    moved.parent.mkdir(parents=True, exist_ok=True)
+    shutil.copy(res_path, moved)
+    with h5py.File(moved, "a") as h5:
+        sha = file_sha256(h5.attrs["sequence_file"])
+        h5.attrs["sequence_file"] = str(gone)
+        h5.attrs["sequence_sha256"] = sha
+        if "sequence_file_rel" in h5.attrs:
+            del h5.attrs["sequence_file_rel"]
+
+
+def test_a_moved_sequence_is_found_with_sequences_dir(
+    tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner
+) -> None:
+    res_path, _ = tracked
+    res = read_result(res_path)
+    moved = tmp_path / "r" / "wave.hybrid.h5"  # as if the sequence had gone elsewhere
+    gone = tmp_path / "gone" / "wave.h5"
+    _moved_copy(res_path, moved, gone)
+    seqs = tmp_path / "s"
+    seqs.mkdir()
+    shutil.copy(res.sequence_file, seqs / "renamed.h5")
+    r = runner.invoke(cli, ["render", str(moved), "--frames", "0", "--out", str(tmp_path / "o")])
+    assert r.exit_code == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and str(gone) in lines[0]
+    r = runner.invoke(
+        cli,
+        ["render", str(moved), "--frames", "0", "--out", str(tmp_path / "o"),
+         "--sequences", str(seqs), "-q"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert [p.name for p in (tmp_path / "o").iterdir()] == ["wave_00000.png"]
+
+
+def test_a_changed_sequence_is_refused_unless_given(
+    tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner
+) -> None:
+    res_path, _ = tracked
+    res = read_result(res_path)
+    seq = read_sequence(res.sequence_file)
+    assert seq.depth_m is not None
+    changed = tmp_path / "s" / "wave.h5"
+    write_sequence(dataclasses.replace(seq, depth_m=seq.depth_m * 1.01), changed)
+    moved = tmp_path / "r" / "wave.hybrid.h5"
+    _moved_copy(res_path, moved, tmp_path / "gone.h5")
+    out = tmp_path / "o"
+    r = runner.invoke(
+        cli, ["render", str(moved), "--frames", "0", "--out", str(out), "--sequences",
+              str(changed.parent)],
+    )  # fmt: skip
+    assert r.exit_code == 2
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and str(moved) in lines[0] and str(changed) in lines[0]
+    assert "SHA-256" in lines[0] and not out.exists()
+    r = runner.invoke(
+        cli, ["render", str(moved), "--frames", "0", "--out", str(out), "--sequence",
+              str(changed), "-q"],
+    )  # fmt: skip
+    assert r.exit_code == 0, r.output
+    assert "is not the sequence" in r.stderr
