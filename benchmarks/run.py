@@ -161,6 +161,39 @@ def bench_synth(cmu: Path, out_dir: Path) -> dict[str, Any]:
     return data
 
 
+def _reference_refine_ms(path: Path, db: Any, resolution: str) -> float:
+    """Median wall time of one fixed call, for comparing runs on a machine whose speed
+    varies (a shared host): 6 local-optimisation iterations from the model's neutral
+    pose placed at the cloud's centroid, on frame 10 of ``path``, ms (30 repeats)."""
+    from dataclasses import replace
+
+    import numpy as np
+    from scipy.spatial import cKDTree
+
+    from posetrack.body.skeleton import N_DOF
+    from posetrack.io.sequence import read_sequence
+    from posetrack.tracking.localopt import refine
+    from posetrack.tracking.prepare import prepare
+    from posetrack.tracking.tracker import Tracker, TrackerParams
+
+    seq = read_sequence(path)
+    assert seq.depth_m is not None
+    prm = TrackerParams(resolution=resolution)  # type: ignore[arg-type]
+    tr = Tracker(db, prm)
+    fr = prepare(
+        seq.depth_m[10], seq.background_m, seq.camera, replace(prm.prep, resolution=prm.resolution)
+    )
+    tree = cKDTree(fr.cloud_w)
+    theta = np.zeros(N_DOF)
+    theta[:3] = fr.centroid_w
+    times = []
+    for _ in range(30):
+        t0 = time.perf_counter()
+        refine(theta, tree, fr.cloud_w, tr.corr_model, prm.localopt)
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times) * 1e3)
+
+
 def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
     """Per-stage tracking time at SR4000 full and half resolution, on one core.
 
@@ -210,10 +243,13 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
                 track_sequence(paths[0], db, TrackerParams(resolution=res_name))
                 warm = time.perf_counter() - t0
                 timing = []
+                iters = []
                 for p in paths:
                     r = track_sequence(p, db, TrackerParams(resolution=res_name))
                     timing.append(r.timing_ms[1:][r.tracked[1:]])
+                    iters.append(r.extra["localopt_iterations"][1:][r.tracked[1:]])
                 t = np.concatenate(timing)
+                it = np.concatenate(iters)
                 total = t.sum(axis=1)
                 rows.append(
                     {
@@ -233,6 +269,13 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
                             "mean_ms": float(np.mean(total)),
                         },
                         "first_run_s_incl_setup": warm,
+                        # the work done, independent of the machine's speed
+                        "localopt_iterations_per_frame": {
+                            "median": float(np.median(it)),
+                            "mean": float(np.mean(it)),
+                            "p95": float(np.percentile(it, 95)),
+                        },
+                        "reference_refine_ms": _reference_refine_ms(paths[0], db, res_name),
                     }
                 )
             seq = read_sequence(paths[0])

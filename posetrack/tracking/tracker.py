@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
 from posetrack.body.mesh import build_mesh
-from posetrack.body.skeleton import N_DOF, forward_kinematics
+from posetrack.body.skeleton import N_DOF, forward_kinematics, theta_limits
 from posetrack.body.vertex_sets import correspondence_vertices, end_effector_vertices
 from posetrack.camera import Camera, radial_to_z
 from posetrack.database.store import PoseDatabase
@@ -76,7 +76,8 @@ class TrackerLoopParams:
     Attributes
     ----------
     mode, resolution, min_points, auto_scale, scale_frames, db_extra_iterations
-    restart_candidates, restart_both_signs, reinit_vote_m, reinit_margin_m, temporal_weight
+    restart_candidates, restart_both_signs, restart_screen_iterations, restart_refine_top
+    reinit_vote_m, reinit_margin_m, temporal_weight, predict_weight
         As in :class:`TrackerParams`.
     """
 
@@ -88,9 +89,12 @@ class TrackerLoopParams:
     db_extra_iterations: int = 8
     restart_candidates: int = 8
     restart_both_signs: bool = False
+    restart_screen_iterations: int = 2
+    restart_refine_top: int = 2
     reinit_vote_m: float = 0.095
     reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
+    predict_weight: float = 0.0
 
     def __post_init__(self) -> None:
         TrackerParams(**self.as_kwargs())
@@ -137,6 +141,15 @@ class TrackerParams:
         by 180° as well and lets the score choose: measured worse, since a body turned
         round and mirrored explains a depth image almost as well (one kick sequence
         stayed flipped throughout).
+    restart_screen_iterations : int
+        **[choice]** The (re-)initialisation candidates are first refined by this many
+        local-optimisation iterations each and scored; only the best
+        ``restart_refine_top`` of them are refined in full (``localopt.iterations +
+        db_extra_iterations``) and scored again.  0 refines every candidate in full.
+        Screening cuts the iterations of a re-initialised frame from about
+        ``2 × restart_candidates × 14`` to ``2 × restart_candidates × 2 + 2 × 14``.
+    restart_refine_top : int
+        Candidates refined in full after the screening (at least 1).
     reinit_vote_m : float
         **[choice]** Re-initialise from the database when the better of the two
         hypotheses still explains the cloud badly: eq. 4 + eq. 5 of the vote's winner
@@ -161,6 +174,11 @@ class TrackerParams:
         and the default: measured on the standard suite (seed 0) with re-initialisation
         on, 0.3 made the hybrid 11 mm worse, since it also holds back the database
         pose where it is a correct recovery.
+    predict_weight : float
+        **[choice]** The local hypothesis starts from the previous pose moved on by this
+        share of the last frame-to-frame change, ``θ_{t-1} + w (θ_{t-1} − θ_{t-2})``
+        (angles wrapped, clipped to the joint limits), when the two previous frames were
+        tracked; 0 starts from ``θ_{t-1}`` (the paper).
     prep, viewdir, extrema, lookup, localopt : stage parameters
     """
 
@@ -172,9 +190,12 @@ class TrackerParams:
     db_extra_iterations: int = 8
     restart_candidates: int = 8
     restart_both_signs: bool = False
+    restart_screen_iterations: int = 2
+    restart_refine_top: int = 2
     reinit_vote_m: float = 0.095
     reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
+    predict_weight: float = 0.0
     prep: PrepParams = field(default_factory=PrepParams)
     viewdir: ViewDirParams = field(default_factory=ViewDirParams)
     extrema: ExtremaParams = field(default_factory=ExtremaParams)
@@ -196,10 +217,23 @@ class TrackerParams:
             raise ConfigError(
                 f"tracker restart_candidates must be >= 1, got {self.restart_candidates}"
             )
+        if self.restart_screen_iterations < 0:
+            raise ConfigError(
+                "tracker restart_screen_iterations must be >= 0, "
+                f"got {self.restart_screen_iterations}"
+            )
+        if self.restart_refine_top < 1:
+            raise ConfigError(
+                f"tracker restart_refine_top must be >= 1, got {self.restart_refine_top}"
+            )
         if not (math.isfinite(self.reinit_vote_m) and self.reinit_vote_m >= 0.0):
             raise ConfigError(f"tracker reinit_vote_m must be >= 0, got {self.reinit_vote_m}")
         if not (math.isfinite(self.reinit_margin_m) and self.reinit_margin_m >= 0.0):
             raise ConfigError(f"tracker reinit_margin_m must be >= 0, got {self.reinit_margin_m}")
+        if not (math.isfinite(self.predict_weight) and 0.0 <= self.predict_weight <= 1.0):
+            raise ConfigError(
+                f"tracker predict_weight must be in [0, 1], got {self.predict_weight}"
+            )
         if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
             raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
 
@@ -217,6 +251,7 @@ class FrameOutput:
     n_points: int
     heading_rad: float
     centroid_w: FloatArray  # (3,) the cloud's centroid (the centre of the cloud scaling)
+    iterations: int = 0  # local-optimisation iterations spent on the frame (all refinements)
 
 
 @dataclass(frozen=True, eq=False)
@@ -276,24 +311,58 @@ class Tracker:
         self.db_localopt = replace(
             params.localopt, iterations=params.localopt.iterations + params.db_extra_iterations
         )
+        self.screen_localopt = (
+            replace(params.localopt, iterations=params.restart_screen_iterations)
+            if params.restart_screen_iterations > 0
+            else None
+        )
         rest = self.mesh.rest_vertices_m
         self.model_height_m = float(rest[:, 1].max() - rest[:, 1].min())
         self.prev_theta: FloatArray | None = None
+        self.prev2_theta: FloatArray | None = None
+        self.theta_lo, self.theta_hi = theta_limits()
         self.prev_extrema: FloatArray | None = None
         self.prev_joints: FloatArray | None = None
         self.prev2_joints: FloatArray | None = None
         self.prev_tracked = False
         self.score_level: float | None = None
+        self._iterations = 0
 
     def reset(self) -> None:
         """Forget the previous frame (the next frame initialises from the database)."""
         self.view.reset()
         self.prev_theta = None
+        self.prev2_theta = None
         self.prev_extrema = None
         self.prev_joints = None
         self.prev2_joints = None
         self.prev_tracked = False
         self.score_level = None
+
+    def warm_up(
+        self, depth_m: NDArray[np.floating], background_m: NDArray[np.floating], camera: Camera
+    ) -> None:
+        """Run the numba kernels once, untimed, and forget the frame.
+
+        A fresh process compiles (or loads from numba's on-disk cache) every kernel on
+        its first call, which would otherwise be charged to the first timed frame.  This
+        tracks ``depth_m`` once (preparation, extrema, lookup, refinement, vote), refines
+        the neutral pose against the model's own vertices (the local optimisation and
+        skinning kernels, also when ``depth_m`` shows no person) and then
+        :meth:`reset` s, so the frames tracked afterwards are exactly as without it.
+
+        Parameters
+        ----------
+        depth_m, background_m : (H, W) float
+            A frame of the sequence (usually its first) and the background, metres.
+        camera : Camera
+        """
+        verts = self.all_model.skin(np.zeros(N_DOF))
+        scene_tree = cKDTree(verts)
+        one = replace(self.params.localopt, iterations=1)
+        refine(np.zeros(N_DOF), scene_tree, verts, self.corr_model, one)
+        self.step(depth_m, background_m, camera)
+        self.reset()
 
     def _untracked(self, t_prep: float, n: int) -> FrameOutput:
         self.prev_tracked = False
@@ -308,6 +377,7 @@ class Tracker:
             n_points=n,
             heading_rad=float("nan"),
             centroid_w=np.full(3, np.nan),
+            iterations=self._iterations,
         )
 
     def step(
@@ -325,6 +395,7 @@ class Tracker:
         """
         prm = self.params
         clock = _StageClock()
+        self._iterations = 0
         frame = prepare(depth_m, background_m, camera, self.prep)
         n = int(frame.cloud_w.shape[0])
         if n < prm.min_points:
@@ -343,7 +414,9 @@ class Tracker:
         theta_loc = None
         if not restart and prm.mode != "db":
             assert self.prev_theta is not None
-            theta_loc = refine(self.prev_theta, tree, cloud, self.corr_model, prm.localopt).theta
+            start = self._predicted_start()
+            theta_loc = refine(start, tree, cloud, self.corr_model, prm.localopt).theta
+            self._iterations += prm.localopt.iterations
         clock.lap("local_opt")
         # the heading after the local hypothesis, whose yaw resolves the sign of the
         # torso plane's axis (viewdir, "Heading through a full turn")
@@ -376,6 +449,7 @@ class Tracker:
             n_points=n,
             heading_rad=float(heading),
             centroid_w=np.asarray(frame.centroid_w, dtype=np.float64).copy(),
+            iterations=self._iterations,
         )
 
     # --- the parts of a frame ---------------------------------------------------------
@@ -385,15 +459,27 @@ class Tracker:
             joints, _ = self.corr_model.kinematics(final)
             self.prev2_joints = self.prev_joints if self.prev_tracked else None
             self.prev_joints = joints
+        self.prev2_theta = self.prev_theta if self.prev_tracked else None
         self.prev_theta = final
         self.prev_extrema = extrema5_w.copy()
         self.prev_tracked = True
 
+    def _predicted_start(self) -> FloatArray:
+        """The local hypothesis' start pose (``predict_weight``)."""
+        prev = self.prev_theta
+        assert prev is not None
+        w = self.params.predict_weight
+        if w <= 0.0 or self.prev2_theta is None:
+            return prev
+        step = prev - self.prev2_theta
+        step[3:] = np.angle(np.exp(1j * step[3:]))  # angles: the shorter way round
+        out: FloatArray = np.clip(prev + w * step, self.theta_lo, self.theta_hi)
+        return out
+
     def _score(self, theta: FloatArray, scene: _Scene, temporal: bool) -> float:
         """Eq. 4 + eq. 5 of a pose, plus the temporal term when asked."""
-        sc = hypothesis_score(
-            self.corr_model.skin(theta), self.all_model.skin(theta), scene.extrema_w, scene.tree
-        )
+        verts = self.all_model.skin(theta)
+        sc = hypothesis_score(verts[self.corr_ids], verts, scene.extrema_w, scene.tree)
         w = self.params.temporal_weight
         if temporal and w > 0.0 and self.prev_joints is not None:
             pred = self.prev_joints
@@ -411,11 +497,9 @@ class Tracker:
         clock.lap("lookup")
         if not found:
             return None
-        theta = refine(
-            found[0].theta_w, scene.tree, scene.cloud_w, self.corr_model, self.db_localopt
-        )
+        theta = self._refine(found[0].theta_w, scene, self.db_localopt)
         clock.lap("local_opt")
-        return theta.theta
+        return theta
 
     def _candidates(
         self, scene: _Scene, heading: float, *, both_signs: bool, with_previous: bool
@@ -476,16 +560,28 @@ class Tracker:
         """The best refined (re-)initialisation candidate by eq. 4 + eq. 5: (score, θ)."""
         cands = self._candidates(scene, heading, both_signs=both_signs, with_previous=with_previous)
         clock.lap("lookup")
-        refined = [
-            refine(c.theta_w, scene.tree, scene.cloud_w, self.corr_model, self.db_localopt).theta
-            for c in cands
-        ]
-        clock.lap("local_opt")
-        if not refined:
+        if not cands:
             return None
+        starts = [c.theta_w for c in cands]
+        screen = self.screen_localopt
+        if screen is not None and len(starts) > self.params.restart_refine_top:
+            # a few iterations each, then the full refinement of the best few only
+            starts = [self._refine(t, scene, screen) for t in starts]
+            clock.lap("local_opt")
+            first = [self._score(t, scene, temporal=False) for t in starts]
+            clock.lap("voting")
+            keep = np.argsort(first, kind="stable")[: self.params.restart_refine_top]
+            starts = [starts[i] for i in keep]
+        refined = [self._refine(t, scene, self.db_localopt) for t in starts]
+        clock.lap("local_opt")
         scores = [self._score(t, scene, temporal=False) for t in refined]
         b = int(np.argmin(scores))
         return scores[b], refined[b]
+
+    def _refine(self, theta: FloatArray, scene: _Scene, params: LocalOptParams) -> FloatArray:
+        """Local optimisation of one pose against this frame's cloud (§3.1)."""
+        self._iterations += params.iterations
+        return refine(theta, scene.tree, scene.cloud_w, self.corr_model, params).theta
 
     def _vote_frame(
         self, scene: _Scene, heading: float, theta_loc: FloatArray | None, clock: _StageClock
@@ -595,6 +691,7 @@ def track_sequence(
     progress: Progress | None = None,
     provenance: dict[str, Any] | None = None,
     config: dict[str, Any] | None = None,
+    warm_up: bool = True,
 ) -> TrackResult:
     """Track every frame of a sequence file (streamed) and return the result.
 
@@ -607,6 +704,10 @@ def track_sequence(
         Stage ``"tracking <name>"`` over frames.
     provenance, config : dict, optional
         Recorded in the result.
+    warm_up : bool
+        Run :meth:`Tracker.warm_up` on the first frame before tracking, so that no
+        frame's ``timing_ms`` includes numba's compilation (the poses are the same
+        either way).
     """
     with SequenceReader(sequence_path) as reader:
         seq = reader.sequence
@@ -619,6 +720,8 @@ def track_sequence(
         tracker = Tracker(db, params)
         outs: list[FrameOutput] = []
         f = int(seq.frame_times_s.shape[0])
+        if warm_up and f > 0:
+            tracker.warm_up(reader.read_frame(0), bg, cam)
         name = f"tracking {seq.name}"
         for i, depth in enumerate(_frames(reader, 32)):
             outs.append(tracker.step(depth, bg, cam))
@@ -672,6 +775,7 @@ def track_sequence(
             "n_points": np.array([o.n_points for o in outs], dtype=np.int64),
             "heading_rad": np.array([o.heading_rad for o in outs], dtype=np.float64),
             "cloud_scale": np.full(f, scale),
+            "localopt_iterations": np.array([o.iterations for o in outs], dtype=np.int64),
         },
         config=config or {},
         provenance=provenance or {},

@@ -140,7 +140,13 @@ def test_lookup_candidates_are_distinct_and_best_first(
 
 @pytest.mark.parametrize(
     "kwargs",
-    [{"restart_candidates": 0}, {"reinit_vote_m": -0.01}, {"temporal_weight": float("nan")}],
+    [
+        {"restart_candidates": 0},
+        {"reinit_vote_m": -0.01},
+        {"temporal_weight": float("nan")},
+        {"restart_screen_iterations": -1},
+        {"restart_refine_top": 0},
+    ],
 )
 def test_new_tracker_params_validate(kwargs: dict[str, Any]) -> None:
     with pytest.raises(ConfigError):
@@ -201,3 +207,81 @@ def test_reinitialisation_recovers_a_lost_track(
     assert np.median(errors[True]) < 25.0
     assert np.median(errors[False]) > 100.0
     assert sum(e < 25.0 for e in errors[True]) > sum(e < 25.0 for e in errors[False])
+
+
+def test_screening_refines_few_candidates_in_full_and_still_recovers(
+    turn_setup: tuple[PoseDatabase, Path, Sequence], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A re-initialised frame: with screening, only ``restart_refine_top`` candidates get
+    the full iterations, the frame costs a fraction of the unscreened one, and both land
+    on the body."""
+    import posetrack.tracking.tracker as tracker_module
+
+    db, path, _ = turn_setup
+    seq = read_sequence(path)
+    assert seq.depth_m is not None
+    calls: list[int] = []
+    real = tracker_module.refine
+
+    def counting(theta0: Any, tree: Any, cloud: Any, model: Any, params: Any) -> Any:
+        calls.append(params.iterations)
+        return real(theta0, tree, cloud, model, params)
+
+    monkeypatch.setattr(tracker_module, "refine", counting)
+    lo, hi = theta_limits()
+    spent: dict[int, list[int]] = {}
+    errors: dict[int, float] = {}
+    for seed in range(1, 6):  # the first corruption that the re-initialisation must fix
+        rng = np.random.default_rng(seed)
+        for screen in (0, 2):
+            tr = Tracker(db, TrackerParams(restart_screen_iterations=screen))
+            for k in range(5):
+                tr.step(seq.depth_m[k], seq.background_m, seq.camera)
+            assert tr.prev_theta is not None
+            if screen == 0:
+                bad = tr.prev_theta.copy()
+                bad[0] += 0.3
+                bad[3] += 0.8
+                bad[6:] = np.clip(rng.uniform(-1.0, 1.0, bad.size - 6), lo[6:], hi[6:])
+            tr.prev_theta = bad.copy()
+            calls.clear()
+            out = tr.step(seq.depth_m[5], seq.background_m, seq.camera)
+            spent[screen] = list(calls)
+            errors[screen] = _joint_error_mm(out.theta, tr, seq, 5)
+        if len(spent[0]) > 2:
+            break
+    full = TrackerParams().localopt.iterations + TrackerParams().db_extra_iterations
+    # unscreened: local + database hypothesis + every candidate in full
+    assert spent[0].count(full) >= 1 + TrackerParams().restart_candidates
+    # screened: the database hypothesis and restart_refine_top candidates in full
+    assert spent[2].count(full) == 1 + TrackerParams().restart_refine_top
+    assert spent[2].count(2) >= TrackerParams().restart_candidates
+    assert sum(spent[2]) < 0.5 * sum(spent[0])
+    assert errors[2] < 25.0 and errors[0] < 25.0
+
+
+def test_warm_up_changes_no_pose(
+    turn_setup: tuple[PoseDatabase, Path, Sequence], tmp_path: Path
+) -> None:
+    """The untimed warm-up frame is forgotten: the poses are bit for bit those of a run
+    without it, and a tracker that warmed up starts from no previous pose."""
+    db, _, seq = turn_setup
+    assert seq.depth_m is not None and seq.markers_cam is not None
+    n = 24  # frames 60-83: turned about 120-170 degrees, a warm-up that is not frame 0
+    cut = {
+        f: getattr(seq, f)[60 : 60 + n]
+        for f in ("depth_m", "frame_times_s", "source_frame", "markers_cam",
+                  "marker_visible", "joints_cam", "theta")
+        if getattr(seq, f) is not None
+    }  # fmt: skip
+    if seq.source_file_index is not None:
+        cut["source_file_index"] = seq.source_file_index[60 : 60 + n]
+    path = tmp_path / "cut.h5"
+    write_sequence(dataclasses.replace(seq, name="cut", **cut), path)
+    a = track_sequence(path, db, TrackerParams(), warm_up=True)
+    b = track_sequence(path, db, TrackerParams(), warm_up=False)
+    np.testing.assert_array_equal(a.theta, b.theta)
+    np.testing.assert_array_equal(a.winner, b.winner)
+    tr = Tracker(db, TrackerParams())
+    tr.warm_up(seq.depth_m[40], seq.background_m, seq.camera)
+    assert tr.prev_theta is None and tr.score_level is None and tr.view.heading_rad is None
