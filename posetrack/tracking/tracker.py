@@ -43,6 +43,7 @@ from posetrack.errors import ConfigError
 from posetrack.io.result import STAGES, TrackResult
 from posetrack.io.sequence import SequenceReader
 from posetrack.progress import Progress, report
+from posetrack.provenance import file_sha256
 from posetrack.synth.raster import rasterize, zbuffer_to_depth
 from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
@@ -147,7 +148,10 @@ class TrackerParams:
         ``restart_refine_top`` of them are refined in full (``localopt.iterations +
         db_extra_iterations``) and scored again.  0 refines every candidate in full.
         Screening cuts the iterations of a re-initialised frame from about
-        ``2 × restart_candidates × 14`` to ``2 × restart_candidates × 2 + 2 × 14``.
+        ``2 × restart_candidates × 14`` to ``2 × restart_candidates × 2 + 2 × 14``
+        (mean iterations per frame on walk_sr4000 53 → 31, on jumps_sr4000 102 → 40),
+        measured 2.4 mm worse on the standard suite (seeds 0, 1; noise level; 3
+        iterations and 3 kept, or 2 and 4, were no better).
     restart_refine_top : int
         Candidates refined in full after the screening (at least 1).
     reinit_vote_m : float
@@ -178,7 +182,9 @@ class TrackerParams:
         **[choice]** The local hypothesis starts from the previous pose moved on by this
         share of the last frame-to-frame change, ``θ_{t-1} + w (θ_{t-1} − θ_{t-2})``
         (angles wrapped, clipped to the joint limits), when the two previous frames were
-        tracked; 0 starts from ``θ_{t-1}`` (the paper).
+        tracked; 0 starts from ``θ_{t-1}`` (the paper), and the default: 0.5 measured
+        2 mm worse on the standard suite (seeds 0, 1; noise level), although from the
+        true previous pose it brings a jump frame 4 mm closer (43 → 39 mm joint error).
     prep, viewdir, extrema, lookup, localopt : stage parameters
     """
 
@@ -737,11 +743,13 @@ def track_sequence(
         theta[np.isnan(theta).any(axis=1)] = fill
     joints_w, _ = forward_kinematics(theta, tracker.skeleton)
     cent = np.array([o.centroid_w for o in outs])
-    # frames without a centroid (not tracked) use the last one seen
+    # frames without a centroid (not tracked) use the last one seen; before the first,
+    # the mean of those seen (zeros when no frame has a person)
+    seen = np.isfinite(cent).all(axis=1)
+    first = cent[seen].mean(axis=0) if seen.any() else np.zeros(3)
     for i in range(f):
-        if not np.isfinite(cent[i]).all():
-            cent[i] = cent[i - 1] if i > 0 else np.nanmean(cent, axis=0)
-    cent = np.nan_to_num(cent)
+        if not seen[i]:
+            cent[i] = cent[i - 1] if i > 0 else first
 
     def unscale(p: FloatArray) -> FloatArray:
         c = cent.reshape(f, *([1] * (p.ndim - 2)), 3)
@@ -761,6 +769,7 @@ def track_sequence(
     return TrackResult(
         sequence_name=seq.name,
         sequence_file=str(sequence_path),
+        sequence_sha256=file_sha256(sequence_path),
         mode=params.mode,
         resolution=params.resolution,
         theta=theta,

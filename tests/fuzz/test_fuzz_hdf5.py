@@ -96,12 +96,6 @@ def test_fuzz_database(inputs: tuple[Path, Path], runner: CliRunner, tmp_path: P
     assert not failures, f"{len(failures)} of {N_DATABASE}:\n" + "\n\n".join(failures)
 
 
-@pytest.mark.xfail(
-    reason="posetrack/tracking/tracker.py (track_sequence) warns 'Mean of empty slice' "
-    "(np.nanmean of all-NaN centroids) when no frame has a person; found by this fuzzing "
-    "(a mutant that re-typed 'depth' wrote all-zero frames), not a reader bug",
-    strict=False,
-)
 def test_sequence_without_a_person_tracks(
     inputs: tuple[Path, Path], runner: CliRunner, tmp_path: Path
 ) -> None:
