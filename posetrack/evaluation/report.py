@@ -64,6 +64,7 @@ from posetrack.io.result import STAGES, TrackResult, locate_sequence, read_resul
 from posetrack.io.sequence import Sequence as PtSequence
 from posetrack.io.sequence import SequenceReader, read_sequence
 from posetrack.provenance import file_sha256, make_provenance
+from posetrack.synth.run import SHORT_FRAMES
 from posetrack.tracking.extrema_bench import extrema_cost_per_n
 from posetrack.tracking.prepare import prepare
 from posetrack.tracking.tracker import TrackerParams
@@ -368,7 +369,10 @@ def evaluate(
         seqs = {}
         for name, p in zip(g.names, g.per_seq, strict=True):
             pm = {k: _public(v) for k, v in p.items()}
-            seqs[name] = {**_summary(pm), "metrics": pm}
+            summ = _summary(pm)
+            n = summ.get("n_frames")
+            summ["short"] = bool(isinstance(n, int) and n < SHORT_FRAMES)
+            seqs[name] = {**summ, "metrics": pm}
         return {
             "mode": g.mode,
             "resolution": g.resolution,
@@ -681,6 +685,20 @@ def _markdown(report: EvaluationReport, figs: Mapping[str, str], regen: str) -> 
         _md_table(t["per_sequence"]),
         "",
     ]
+    short = sorted(
+        {
+            f"{name} ({s.get('n_frames')} frames)"
+            for g in d["groups"].values()
+            for name, s in g["sequences"].items()
+            if s.get("short")
+        }
+    )
+    if short:
+        parts += [
+            f"Short sequences (fewer than {SHORT_FRAMES} frames at the camera's rate: too "
+            "short to judge a tracker on alone; they count in COMBINED): " + ", ".join(short) + ".",
+            "",
+        ]
     if "ablation" in t:
         parts += ["## Ablation (Fig. 5), mean marker error, mm", ""]
         ab = d["ablation"]

@@ -358,6 +358,10 @@ def test_untracked_frames_are_counted_not_averaged(
         header = next(ln for ln in fh if not ln.startswith("#")).strip().split(",")
     assert header[:4] == ["mode", "resolution", "sequence", "mean_error_mm"]
     assert header[4] == "tracked_share" and {"n_untracked", "n_no_person"} <= set(header)
+    # 9 frames: too short to judge alone (issue 8.6), said in report.json and report.md
+    assert rep["sequences"]["kick"]["short"] is True
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "Short sequences (fewer than 30 frames" in md and "kick (9 frames)" in md
 
 
 def test_nothing_tracked_gives_no_error_figure(

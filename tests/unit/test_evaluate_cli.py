@@ -85,6 +85,8 @@ def test_evaluate_writes_the_report(
     mean = rep["overall"]["mean_error_mm"]
     assert 0 < mean < 200
     assert rep["sequences"]["kick"]["mean_error_mm"] == pytest.approx(mean)
+    assert rep["sequences"]["kick"]["n_frames"] >= 30 and rep["sequences"]["kick"]["short"] is False
+    assert "Short sequences" not in (out / "report.md").read_text()
     assert set(rep["modes"]) == {"local", "db", "hybrid"}
     for m in ("local", "db", "hybrid"):
         assert rep["modes"][m]["sequences"]["kick"]["mean_error_mm"] > 0
