@@ -15,6 +15,7 @@ from posetrack.render import (
     BodyModel,
     FrameRangeError,
     database_from_provenance,
+    output_kind,
     parse_frames,
     render_result,
 )
@@ -34,8 +35,8 @@ from posetrack.render import (
     "out",
     required=True,
     type=click.Path(path_type=Path),
-    help="A folder (one PNG per frame), a file name with {frame} (one PNG per frame) "
-    "or a .gif file (an animated GIF).",
+    help="A folder (one PNG per frame), a file name with {frame} (one PNG per frame), "
+    "a .png file (one frame) or a .gif file (an animated GIF).",
 )
 @click.option(
     "--db",
@@ -109,6 +110,8 @@ def render(
         written = render_result(
             res, frames, out, sequence_path=sequence_path, body=body, dpi=dpi, progress=bar
         )
-    what = "GIF" if written.kind == "gif" else f"{len(written.paths)} PNG files"
     first = written.paths[0]
-    click.echo(f"{first if written.kind == 'gif' else first.parent}: {what}, {len(frames)} frames")
+    if written.kind == "gif" or output_kind(out) == "png":
+        click.echo(f"{first}: {'GIF' if written.kind == 'gif' else 'PNG'}, {len(frames)} frames")
+    else:
+        click.echo(f"{first.parent}: {len(written.paths)} PNG files, {len(frames)} frames")

@@ -36,7 +36,7 @@ from posetrack.body.mesh import build_mesh
 from posetrack.body.skeleton import PARENTS
 from posetrack.camera import Camera, back_project, project
 from posetrack.database.store import PoseDatabase, read_database
-from posetrack.errors import DatabaseError, PosetrackError, SequenceError
+from posetrack.errors import DatabaseError, OutputError, PosetrackError, SequenceError
 from posetrack.io.atomic import atomic_path
 from posetrack.io.result import TrackResult
 from posetrack.io.sequence import Sequence, SequenceReader
@@ -152,13 +152,37 @@ def parse_frames(spec: str, n_frames: int) -> range:
     return range(a, b)
 
 
+#: Image suffixes that ``render`` cannot write (a folder of that name would surprise).
+_OTHER_IMAGE_SUFFIXES = (".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".ppm", ".svg")
+
+
 def output_kind(out: str | Path) -> str:
-    """``"gif"`` (name ends in ``.gif``), ``"pattern"`` (contains ``{frame}``) or ``"dir"``."""
-    s = str(out)
-    if s.lower().endswith(".gif"):
-        return "gif"
-    if "{frame" in Path(s).name:
+    """What ``out`` asks :func:`render_result` for.
+
+    Returns
+    -------
+    str
+        ``"gif"`` (the name ends in ``.gif``), ``"pattern"`` (it contains ``{frame}``),
+        ``"png"`` (it ends in ``.png``: one PNG file, for one frame) or ``"dir"``.
+
+    Raises
+    ------
+    OutputError
+        The name ends in another image suffix (``.jpg``, ``.tif``, ...) and is not an
+        existing folder.
+    """
+    p = Path(out)
+    name = p.name.lower()
+    if "{frame" in p.name:
         return "pattern"
+    if p.is_dir():
+        return "dir"
+    if name.endswith(".gif"):
+        return "gif"
+    if name.endswith(".png"):
+        return "png"
+    if p.suffix.lower() in _OTHER_IMAGE_SUFFIXES:
+        raise OutputError(p, f"render writes PNG or GIF, not {p.suffix}")
     return "dir"
 
 
@@ -323,6 +347,8 @@ def _rgb(fig: Figure) -> Image.Image:
 
 
 def _png_path(out: Path, kind: str, name: str, k: int) -> Path:
+    if kind == "png":
+        return out
     if kind == "pattern":
         return out.with_name(out.name.format(frame=k))
     return out / f"{name}_{k:05d}.png"
@@ -348,7 +374,8 @@ def render_result(
     out : str or Path
         A path ending in ``.gif`` (one animated GIF at the sequence's frame rate), a
         file name containing ``{frame}`` (one PNG per frame; ``{frame:05d}`` works too),
-        or a folder (``<sequence>_<frame:05d>.png`` in it).
+        a path ending in ``.png`` (that one file, for a single frame) or a folder
+        (``<sequence>_<frame:05d>.png`` in it).
     sequence_path : str or Path, optional
         The tracked sequence; default ``result.sequence_file`` (relative to the current
         folder; :func:`posetrack.io.result.locate_sequence` finds it from anywhere, and
@@ -367,6 +394,9 @@ def render_result(
     ------
     FrameRangeError
         No frames, or a frame outside the result.
+    OutputError
+        ``out`` ends in ``.png`` but several frames are asked for, or in another image
+        suffix than ``.png`` and ``.gif``.
     SequenceError
         The sequence cannot be read, or does not match the result's frame count.
     """
@@ -377,6 +407,12 @@ def render_result(
     seq_path = Path(sequence_path if sequence_path is not None else result.sequence_file)
     kind = output_kind(out)
     out_p = Path(out)
+    if kind == "png" and len(ks) != 1:
+        raise OutputError(
+            out_p,
+            f"one PNG file holds one frame, not {len(ks)}: give a folder, a name with "
+            "{frame} or a .gif",
+        )
     images: list[Image.Image] = []
     paths: list[Path] = []
     with SequenceReader(seq_path) as reader:

@@ -27,6 +27,7 @@ from posetrack.body.skeleton import (
 )
 from posetrack.errors import DatabaseError
 from posetrack.io.atomic import atomic_path
+from posetrack.io.files import not_a_file
 from posetrack.io.sequence import body_mesh_vertex_count, one_line, open_failure
 
 FloatArray = NDArray[np.float64]
@@ -417,8 +418,9 @@ def read_database(path: str | Path) -> PoseDatabase:
         checks); the message is one line naming the file and what is wrong.
     """
     p = Path(path)
-    if not p.is_file():
-        raise DatabaseError(p, "no such database file")
+    problem = not_a_file(p, "database file")
+    if problem:
+        raise DatabaseError(p, problem)
     try:
         h5 = h5py.File(p, "r")
     except OSError as exc:

@@ -40,6 +40,7 @@ from pathlib import Path
 from typing import Any
 
 from posetrack.errors import InputFileError
+from posetrack.io.files import not_a_file
 
 __all__ = [
     "SUPPORTED_SCHEMA_VERSIONS",
@@ -319,6 +320,9 @@ def read_report(path: str | Path) -> EvalReport:
         p = p / "report.json"
         if not p.is_file():
             raise ReportError(p, "no such report file (the folder holds no report.json)")
+    problem = not_a_file(p, "report file")
+    if problem:
+        raise ReportError(p, problem)
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:

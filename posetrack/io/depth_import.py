@@ -42,6 +42,7 @@ from PIL import Image
 
 from posetrack.camera import Camera, DepthKind
 from posetrack.errors import ConfigError, InputFileError
+from posetrack.io.files import not_a_file
 from posetrack.io.sequence import (
     Sequence,
     SequenceWriter,
@@ -166,6 +167,9 @@ def png_header(path: str | Path) -> tuple[int, int, int, str]:
     DepthImportError
         The file cannot be read or is not a PNG.
     """
+    problem = not_a_file(path, "PNG file")
+    if problem:
+        raise DepthImportError(Path(path), problem)
     try:
         with open(path, "rb") as fh:
             head = fh.read(_IHDR_END)
@@ -321,6 +325,9 @@ def read_intrinsics(
         ranges).
     """
     p = Path(path)
+    problem = not_a_file(p, "intrinsics file")
+    if problem:
+        raise DepthImportError(p, problem)
     try:
         text = p.read_bytes().decode("utf-8-sig")
     except OSError as exc:
@@ -453,6 +460,9 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
         of the body mesh, or one that disagrees with an earlier row.
     """
     p = Path(path)
+    problem = not_a_file(p)
+    if problem:
+        raise DepthImportError(p, problem)
     try:
         text = p.read_text(encoding="utf-8-sig")
     except OSError as exc:

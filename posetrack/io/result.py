@@ -37,6 +37,7 @@ from numpy.typing import NDArray
 from posetrack.body.skeleton import JOINT_NAMES, N_DOF, N_JOINTS, dof_names
 from posetrack.errors import InputFileError
 from posetrack.io.atomic import atomic_path, output_error, remove_stale_temp_files, temp_prefix
+from posetrack.io.files import not_a_file
 from posetrack.provenance import file_sha256
 
 FloatArray = NDArray[np.float64]
@@ -376,8 +377,9 @@ def read_result(path: str | Path) -> TrackResult:
         one, on any problem (module docstring).
     """
     p = Path(path)
-    if not p.is_file():
-        raise ResultError(p, "no such result file")
+    problem = not_a_file(p, "result file")
+    if problem:
+        raise ResultError(p, problem)
     try:
         h5 = h5py.File(p, "r")
     except OSError as exc:

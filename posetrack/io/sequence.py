@@ -40,6 +40,7 @@ from posetrack.body.skeleton import JOINT_NAMES, N_DOF, N_JOINTS, BodyShape, dof
 from posetrack.camera import Camera
 from posetrack.errors import ConfigError, SequenceError
 from posetrack.io.atomic import atomic_path
+from posetrack.io.files import not_a_file
 from posetrack.provenance import provenance_json
 
 __all__ = [
@@ -637,8 +638,9 @@ class SequenceReader:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        if not self.path.is_file():
-            raise SequenceError(self.path, "no such sequence file")
+        problem = not_a_file(self.path, "sequence file")
+        if problem:
+            raise SequenceError(self.path, problem)
         try:
             self._h5: Any = h5py.File(self.path, "r")
         except OSError as exc:

@@ -36,6 +36,7 @@ from numpy.typing import NDArray
 
 from posetrack.body.rotations import rotx, roty, rotz
 from posetrack.errors import MocapFormatError
+from posetrack.io.files import not_a_file
 
 FloatArray = NDArray[np.float64]
 
@@ -94,6 +95,9 @@ def read_lines(path: str | Path, kind: type[MocapFormatError] = MocapFormatError
         kind, so it is refused rather than guessed at.)
     """
     p = Path(path)
+    problem = not_a_file(p)
+    if problem:
+        raise kind(p, problem)
     try:
         raw = p.read_bytes()
     except OSError as exc:

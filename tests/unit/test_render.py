@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import os
 import shutil
 from pathlib import Path
 
@@ -95,6 +96,49 @@ def test_output_kind() -> None:
     assert output_kind("a/b.GIF") == "gif"
     assert output_kind("a/f_{frame:04d}.png") == "pattern"
     assert output_kind("a/out") == "dir"
+    assert output_kind("a/one.PNG") == "png"
+
+
+def test_render_out_png_writes_that_file_not_a_folder(
+    tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner
+) -> None:
+    """Issue 9.14: ``--out x.png`` used to create a folder named x.png."""
+    res_path, _ = tracked
+    out = tmp_path / "x.png"
+    r = runner.invoke(cli, ["render", str(res_path), "--frames", "2", "--out", str(out), "-q"])
+    assert r.exit_code == 0, r.output
+    assert out.is_file() and out.read_bytes()[:8] == PNG_SIGNATURE
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.png"]
+    # several frames into one PNG, or another image format: one line, exit 2, nothing
+    for args, needle in (
+        (["--frames", "0:3", "--out", str(tmp_path / "y.png")], "one PNG file holds one frame"),
+        (["--frames", "1", "--out", str(tmp_path / "z.jpg")], "render writes PNG or GIF"),
+    ):
+        r = runner.invoke(cli, ["render", str(res_path), *args, "-q"])
+        assert r.exit_code == 2, r.output
+        lines = [ln for ln in r.output.splitlines() if ln.strip()]
+        assert len(lines) == 1 and needle in lines[0], r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.png"]
+
+
+@pytest.mark.parametrize("command", ["render", "evaluate", "track", "db-info", "compare"])
+def test_a_fifo_input_is_refused_not_waited_on(
+    command: str, tmp_path: Path, runner: CliRunner
+) -> None:
+    """Issue 9.14: a FIFO with an input's name made readers wait forever."""
+    fifo = tmp_path / "x.h5"
+    os.mkfifo(fifo)
+    args = {
+        "render": ["render", str(fifo), "--out", str(tmp_path / "o")],
+        "evaluate": ["evaluate", str(fifo), "--out", str(tmp_path / "r")],
+        "track": ["track", str(fifo), "--db", str(fifo), "--out", str(tmp_path / "t")],
+        "db-info": ["db-info", str(fifo)],
+        "compare": ["compare", str(fifo), str(fifo)],
+    }[command]
+    r = runner.invoke(cli, args)
+    assert r.exit_code == 2, r.output
+    assert "is a FIFO (named pipe), not a" in r.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.h5"]
 
 
 def test_pngs_into_a_folder(tracked: tuple[Path, Path], tmp_path: Path, runner: CliRunner) -> None:
