@@ -68,7 +68,7 @@ from posetrack.body.skinning import skin
 from posetrack.camera import radial_to_z
 from posetrack.config import load_config
 from posetrack.io.sequence import Sequence, read_sequence
-from posetrack.synth.raster import rasterize
+from posetrack.raster import rasterize
 from posetrack.synth.scene import CameraPose
 from posetrack.tracking.extrema import ExtremaParams, extrema_on_graph, prepare_graph
 from posetrack.tracking.frames import cam_to_world

@@ -23,7 +23,7 @@ The scene is rendered analytically per pixel (a numba kernel): each pixel's ray 
 intersected with the two planes (ray–plane) and the box (slab method), and the nearest
 hit at ``z >= near_m`` wins.  Since a pixel's ray has camera-frame z component 1, the
 ray parameter of a hit is its camera-frame z, so the result is a z-buffer exactly like
-the one of :func:`posetrack.synth.raster.rasterize`, which can then draw the actor into
+the one of :func:`posetrack.raster.rasterize`, which can then draw the actor into
 it.  Beyond ``max_range_m`` the camera gets no return (0) in the final depth image.
 """
 
@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from posetrack.camera import Camera
 from posetrack.errors import ConfigError
-from posetrack.synth.raster import DEFAULT_NEAR_M, zbuffer_to_depth
+from posetrack.raster import DEFAULT_NEAR_M, zbuffer_to_depth
 
 FloatArray = NDArray[np.float64]
 
@@ -367,7 +367,7 @@ def render_depth(
     camera_pose : CameraPose
         World → camera transform.
     actor_z : (H, W) float, optional
-        The actor's z-buffer (:func:`posetrack.synth.raster.rasterize`), metres.
+        The actor's z-buffer (:func:`posetrack.raster.rasterize`), metres.
     near_m : float
         Near distance of the background, metres (camera-frame z).
 

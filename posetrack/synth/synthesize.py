@@ -55,7 +55,7 @@ from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence
 from posetrack.mocap.motion import Motion
 from posetrack.progress import Progress, report
-from posetrack.synth.raster import (
+from posetrack.raster import (
     DEFAULT_NEAR_M,
     _rasterize_kernel,
     rasterize,

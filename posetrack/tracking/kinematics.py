@@ -384,19 +384,9 @@ def rest_vertex_normals(mesh: BodyMesh) -> FloatArray:
     return out
 
 
-def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None) -> SkinModel:
-    """The tables of :meth:`SkinModel.build`."""
-    ids = correspondence_vertices(mesh) if vertex_ids is None else np.asarray(vertex_ids)
-    ids = np.ascontiguousarray(ids, dtype=np.int64)
-    if ids.ndim != 1:
-        raise ValueError(f"vertex_ids must be one-dimensional, got shape {ids.shape}")
-    if ids.size and (ids.min() < 0 or ids.max() >= mesh.n_vertices):
-        raise ValueError(f"vertex_ids outside [0, {mesh.n_vertices})")
-
-    parents = np.array(PARENTS, dtype=np.int64)
-    pivot_idx = np.array([0, *PARENTS[1:]], dtype=np.int64)
-    rest_pivots = np.ascontiguousarray(sk.rest_joints()[pivot_idx])
-
+def _dof_tables() -> dict[str, NDArray[np.generic]]:
+    """The θ layout as arrays: per joint its DOF group, per group its kind, first DOF,
+    size and axes, per DOF its kind and the segment it moves (:data:`DOF_GROUPS`)."""
     n_groups = len(DOF_GROUPS)
     joint_group = np.full(N_JOINTS, -1, dtype=np.int64)
     group_kind = np.zeros(n_groups, dtype=np.int64)
@@ -420,7 +410,52 @@ def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None)
             dof_kind[sl] = DOF_AXES
             group_axes[gi, : len(g.axes)] = np.array(g.axes, dtype=np.float64)
         dof_segment[sl] = g.joint
+    return {
+        "joint_group": joint_group,
+        "group_kind": group_kind,
+        "group_start": group_start,
+        "group_size": group_size,
+        "group_axes": group_axes,
+        "dof_kind": dof_kind,
+        "dof_segment": dof_segment,
+    }
 
+
+def _vertex_dofs(
+    bone_lists: list[list[int]], bone_ids: IntArray, bone_weights: FloatArray
+) -> tuple[IntArray, IntArray]:
+    """Per vertex, the DOFs that move it (the root translation and the rotational DOFs of
+    every bone it is skinned to), padded with -1: (n, width) and the counts (n,)."""
+    vlists: list[list[int]] = []
+    for i in range(bone_ids.shape[0]):
+        s = {0, 1, 2}
+        for b, w in zip(bone_ids[i], bone_weights[i], strict=True):
+            if w != 0.0:
+                s.update(bone_lists[int(b)])
+        vlists.append(sorted(s))
+    vwidth = max((len(x) for x in vlists), default=0)
+    vertex_dofs = np.full((bone_ids.shape[0], vwidth), -1, dtype=np.int64)
+    vertex_n_dofs = np.array([len(x) for x in vlists], dtype=np.int64)
+    for i, x in enumerate(vlists):
+        vertex_dofs[i, : len(x)] = x
+    return vertex_dofs, vertex_n_dofs
+
+
+def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None) -> SkinModel:
+    """The tables of :meth:`SkinModel.build`."""
+    ids = correspondence_vertices(mesh) if vertex_ids is None else np.asarray(vertex_ids)
+    ids = np.ascontiguousarray(ids, dtype=np.int64)
+    if ids.ndim != 1:
+        raise ValueError(f"vertex_ids must be one-dimensional, got shape {ids.shape}")
+    if ids.size and (ids.min() < 0 or ids.max() >= mesh.n_vertices):
+        raise ValueError(f"vertex_ids outside [0, {mesh.n_vertices})")
+
+    parents = np.array(PARENTS, dtype=np.int64)
+    pivot_idx = np.array([0, *PARENTS[1:]], dtype=np.int64)
+    rest_pivots = np.ascontiguousarray(sk.rest_joints()[pivot_idx])
+
+    dof = _dof_tables()
+    dof_segment = dof["dof_segment"]
     desc = descendant_mask()
     # rotational DOFs moving each bone (the root's three move every bone)
     lists = [[k for k in range(3, N_DOF) if desc[dof_segment[k], b]] for b in range(N_JOINTS)]
@@ -438,18 +473,7 @@ def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None)
         else np.zeros(0, dtype=np.int64),
         dtype=np.int64,
     )
-    vlists: list[list[int]] = []
-    for i in range(ids.size):
-        s = {0, 1, 2}
-        for b, w in zip(bone_ids[i], bone_weights[i], strict=True):
-            if w != 0.0:
-                s.update(lists[int(b)])
-        vlists.append(sorted(s))
-    vwidth = max((len(x) for x in vlists), default=0)
-    vertex_dofs = np.full((ids.size, vwidth), -1, dtype=np.int64)
-    vertex_n_dofs = np.array([len(x) for x in vlists], dtype=np.int64)
-    for i, x in enumerate(vlists):
-        vertex_dofs[i, : len(x)] = x
+    vertex_dofs, vertex_n_dofs = _vertex_dofs(lists, bone_ids, bone_weights)
 
     lo, hi = theta_limits()
     arrays: dict[str, NDArray[np.generic]] = {
@@ -457,13 +481,7 @@ def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None)
         "offsets_m": np.ascontiguousarray(sk.offsets_m, dtype=np.float64),
         "rest_pivots_m": rest_pivots,
         "parents": parents,
-        "joint_group": joint_group,
-        "group_kind": group_kind,
-        "group_start": group_start,
-        "group_size": group_size,
-        "group_axes": group_axes,
-        "dof_kind": dof_kind,
-        "dof_segment": dof_segment,
+        **dof,
         "descendant": desc,
         "bone_dofs": bone_dofs,
         "bone_n_dofs": bone_n_dofs,

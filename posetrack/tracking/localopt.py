@@ -171,7 +171,7 @@ class LocalOptParams:
     prior_distal_m2: float = 1e-2
     step_tolerance: float = 1e-4
 
-    def __post_init__(self) -> None:
+    def _check_types(self) -> None:
         for f in fields(self):
             v = getattr(self, f.name)
             if f.name == "use_visibility":
@@ -180,6 +180,9 @@ class LocalOptParams:
                 continue
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ConfigError(f"localopt.{f.name} must be a finite number, got {v!r}")
+
+    def __post_init__(self) -> None:
+        self._check_types()
         if not isinstance(self.iterations, int) or self.iterations < 1:
             raise ConfigError(f"localopt.iterations must be an integer >= 1, got {self.iterations}")
         if not self.damping > 0:
@@ -610,7 +613,13 @@ def refine(
             cost=float("nan"),
             empty_cloud=cloud.shape[0] == 0,
         )
+    return _levenberg_marquardt(th0, cloud_tree, cloud, model, prm)
 
+
+def _levenberg_marquardt(
+    th0: FloatArray, cloud_tree: cKDTree, cloud: FloatArray, model: SkinModel, prm: LocalOptParams
+) -> LocalOptResult:
+    """The iterations of :func:`refine` on a non-empty cloud (inputs already checked)."""
     lam = prior_weights(prm)
     huber = float(prm.huber_m)
     vis_on = bool(prm.use_visibility)

@@ -294,6 +294,44 @@ def lookup(
     return found[0] if found else None
 
 
+def _permutations(
+    e: FloatArray,
+    prev_effectors_w: NDArray[np.floating] | None,
+    prev_extrema_w: NDArray[np.floating] | None,
+    params: LookupParams,
+) -> tuple[IntArray, bool]:
+    """The label permutations of eq. 1 for extrema ``e`` (5, 3), and whether the
+    feet-lowest ones were added (a first frame, no permutation within τ, or a jump)."""
+    if prev_effectors_w is None:
+        return feet_lowest_permutations(e), True
+    perms = tau_permutations(e, np.asarray(prev_effectors_w), params.tau_m)
+    jump = False
+    if prev_extrema_w is not None:
+        pe = np.asarray(prev_extrema_w, dtype=np.float64)
+        d = np.linalg.norm(e[:, None] - pe[None], axis=-1).min(axis=1)
+        jump = bool(np.any(d > params.jump_m))
+    augmented = perms.shape[0] == 0 or jump
+    if augmented:
+        perms = np.unique(np.vstack([perms, feet_lowest_permutations(e)]), axis=0)
+    return perms, augmented
+
+
+def _eq3(
+    index: LookupIndex,
+    idx: IntArray,
+    delta: FloatArray,
+    ref_theta: FloatArray,
+    model: Skeleton,
+    lam: float,
+) -> FloatArray:
+    """Eq. 3, ``λ δ + (1 − λ) d_P(candidate, reference)``, for the candidate rows ``idx``
+    (P, K) with eq. 2 distances ``delta`` (P, K), metres."""
+    prev_joints, _ = forward_kinematics(normalize_theta(ref_theta), model)
+    dp = pose_distance(index.db.joints_m[idx], prev_joints)
+    out: FloatArray = lam * delta + (1.0 - lam) * dp
+    return out
+
+
 def lookup_candidates(
     index: LookupIndex,
     extrema_w: NDArray[np.floating],
@@ -344,19 +382,7 @@ def lookup_candidates(
     if e.shape != (5, 3) or not np.all(np.isfinite(e)):
         return []
     first = prev_theta_w is None or prev_effectors_w is None
-    if first:
-        perms = feet_lowest_permutations(e)
-        augmented = True
-    else:
-        perms = tau_permutations(e, np.asarray(prev_effectors_w), params.tau_m)
-        jump = False
-        if prev_extrema_w is not None:
-            pe = np.asarray(prev_extrema_w, dtype=np.float64)
-            d = np.linalg.norm(e[:, None] - pe[None], axis=-1).min(axis=1)
-            jump = bool(np.any(d > params.jump_m))
-        augmented = perms.shape[0] == 0 or jump
-        if augmented:
-            perms = np.unique(np.vstack([perms, feet_lowest_permutations(e)]), axis=0)
+    perms, augmented = _permutations(e, None if first else prev_effectors_w, prev_extrema_w, params)
     c = np.asarray(centroid_w, dtype=np.float64)
     r_inv = roty(np.array(-heading_rad))
     rel = (e - c) @ r_inv.T  # (5, 3): relative to the centroid, heading removed
@@ -366,24 +392,13 @@ def lookup_candidates(
     dist = np.asarray(dist, dtype=np.float64).reshape(perms.shape[0], k)
     idx = np.asarray(idx, dtype=np.int64).reshape(perms.shape[0], k)
     delta = dist / 5.0
-    if first and not params.first_frame_prior:
-        score = delta
-    else:
+    score = delta
+    if not first or params.first_frame_prior:
         ref = neutral_pose() if first else np.asarray(prev_theta_w, dtype=np.float64)
-        prev_norm = normalize_theta(ref)
-        prev_joints, _ = forward_kinematics(prev_norm, model)
-        dp = pose_distance(index.db.joints_m[idx], prev_joints)
-        score = params.lam * delta + (1.0 - params.lam) * dp
+        score = _eq3(index, idx, delta, ref, model, params.lam)
     out: list[LookupResult] = []
-    seen: set[int] = set()
-    flat = score.ravel()
-    order = np.argsort(flat, kind="stable") if n_candidates > 1 else [int(np.argmin(flat))]
-    for f in order:
-        p_best, k_best = np.unravel_index(int(f), score.shape)
+    for p_best, k_best in _distinct_best(score, idx, n_candidates):
         row = int(idx[p_best, k_best])
-        if row in seen:
-            continue
-        seen.add(row)
         theta = pose_in_world(index.db.theta[row], heading_rad, index.centroid_m[row], c)
         out.append(
             LookupResult(
@@ -396,6 +411,23 @@ def lookup_candidates(
                 augmented=augmented,
             )
         )
-        if len(out) >= n_candidates:
+    return out
+
+
+def _distinct_best(score: FloatArray, idx: IntArray, n: int) -> list[tuple[int, int]]:
+    """(permutation, neighbour) positions of the ``n`` best scores of distinct database
+    rows, best first (ties: the earlier position)."""
+    flat = score.ravel()
+    order = np.argsort(flat, kind="stable") if n > 1 else [int(np.argmin(flat))]
+    seen: set[int] = set()
+    out: list[tuple[int, int]] = []
+    for f in order:
+        p, k = np.unravel_index(int(f), score.shape)
+        row = int(idx[p, k])
+        if row in seen:
+            continue
+        seen.add(row)
+        out.append((int(p), int(k)))
+        if len(out) >= n:
             break
     return out

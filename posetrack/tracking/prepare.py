@@ -173,11 +173,7 @@ class PrepParams:
     half_min_pixels: int = 2
     cloud_scale: float = 1.0
 
-    def __post_init__(self) -> None:
-        if self.contour not in ("mixed", "erode", "none"):
-            raise ConfigError(
-                f"prepare.contour must be 'mixed', 'erode' or 'none', got {self.contour!r}"
-            )
+    def _check_types(self) -> None:
         for name in ("median", "erode_at_holes"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"prepare.{name} must be true or false")
@@ -189,6 +185,13 @@ class PrepParams:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ConfigError(f"prepare.{name} must be an integer, got {value!r}")
+
+    def __post_init__(self) -> None:
+        if self.contour not in ("mixed", "erode", "none"):
+            raise ConfigError(
+                f"prepare.contour must be 'mixed', 'erode' or 'none', got {self.contour!r}"
+            )
+        self._check_types()
         if not (math.isfinite(self.margin_m) and self.margin_m >= 0.0):
             raise ConfigError(f"prepare.margin_m must be finite and >= 0, got {self.margin_m}")
         if not (math.isfinite(self.mixed_tolerance_m) and self.mixed_tolerance_m > 0.0):
@@ -578,6 +581,21 @@ def _half_camera(camera: Camera) -> Camera:
     return even.scaled(0.5)
 
 
+def _contour(d: FloatArray, mask: BoolArray, prm: PrepParams) -> BoolArray:
+    """The contour step on a foreground mask: mixed-pixel filter (and specks), erosion, or
+    nothing (``prm.contour``)."""
+    if prm.contour == "mixed":
+        mask = _mixed(d, mask, float(prm.mixed_tolerance_m))
+        if prm.speck_max_pixels > 0:
+            mask = _specks(d, mask, float(prm.speck_step_m), prm.speck_max_pixels)
+    elif prm.contour == "erode":
+        solid = ~mask
+        if not prm.erode_at_holes:
+            solid &= np.isfinite(d) & (d > 0.0)
+        mask = _erode(mask, solid, prm.erosion_connectivity == 8)
+    return mask
+
+
 def prepare(
     depth_m: NDArray[np.floating],
     background_m: NDArray[np.floating],
@@ -632,16 +650,7 @@ def prepare(
     if b.shape != camera.shape:
         raise ValueError(f"background shape {b.shape} is not the camera's {camera.shape}")
 
-    mask = _foreground(d, b, float(prm.margin_m), float(prm.max_range_m))
-    if prm.contour == "mixed":
-        mask = _mixed(d, mask, float(prm.mixed_tolerance_m))
-        if prm.speck_max_pixels > 0:
-            mask = _specks(d, mask, float(prm.speck_step_m), prm.speck_max_pixels)
-    elif prm.contour == "erode":
-        solid = ~mask
-        if not prm.erode_at_holes:
-            solid &= np.isfinite(d) & (d > 0.0)
-        mask = _erode(mask, solid, prm.erosion_connectivity == 8)
+    mask = _contour(d, _foreground(d, b, float(prm.margin_m), float(prm.max_range_m)), prm)
     z = _to_z(d, mask, camera.depth_kind == "radial", camera.fx, camera.fy, camera.cx, camera.cy)
     if prm.median:
         z = _median3(z, mask)

@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
@@ -41,10 +41,10 @@ from posetrack.camera import Camera, radial_to_z
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.io.result import STAGES, TrackResult
-from posetrack.io.sequence import SequenceReader
+from posetrack.io.sequence import Sequence, SequenceReader
 from posetrack.progress import Progress, report
 from posetrack.provenance import file_sha256
-from posetrack.synth.raster import rasterize, zbuffer_to_depth
+from posetrack.raster import rasterize, zbuffer_to_depth
 from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.kinematics import SkinModel
@@ -253,11 +253,26 @@ class FrameOutput:
     winner: int
     vote_m: tuple[float, float]
     extrema_w: FloatArray  # (20, 3), NaN rows where fewer were found
-    timing_ms: tuple[float, float, float, float, float]
+    timing_ms: dict[str, float]  # milliseconds per stage (the keys of io.result.STAGES)
     n_points: int
     heading_rad: float
     centroid_w: FloatArray  # (3,) the cloud's centroid (the centre of the cloud scaling)
     iterations: int = 0  # local-optimisation iterations spent on the frame (all refinements)
+
+
+@dataclass(frozen=True, eq=False)
+class _Observation:
+    """What one frame shows: the prepared cloud, its kd-tree and the geodesic extrema."""
+
+    cloud_w: FloatArray  # (N, 3)
+    tree: cKDTree
+    centroid_w: FloatArray  # (3,)
+    extrema_w: FloatArray  # (20, 3), NaN rows where fewer were found
+    k: int  # extrema found (>= 5)
+    n_points: int = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "n_points", int(self.cloud_w.shape[0]))
 
 
 @dataclass(frozen=True, eq=False)
@@ -284,11 +299,6 @@ class _StageClock:
         self.ms[stage] += (now - self._t) * 1e3
         self._t = now
         return self.ms[stage]
-
-    def table(self) -> tuple[float, float, float, float, float]:
-        """The five stages in the result's column order."""
-        a, b, c, d, e = (self.ms[k] for k in STAGES)
-        return (a, b, c, d, e)
 
 
 class Tracker:
@@ -370,7 +380,8 @@ class Tracker:
         self.step(depth_m, background_m, camera)
         self.reset()
 
-    def _untracked(self, t_prep: float, n: int) -> FrameOutput:
+    def _untracked(self, ms: Mapping[str, float], n: int) -> FrameOutput:
+        """A frame without a usable person: the previous pose kept, only ``prep`` timed."""
         self.prev_tracked = False
         theta = self.prev_theta if self.prev_theta is not None else np.full(N_DOF, np.nan)
         return FrameOutput(
@@ -379,7 +390,7 @@ class Tracker:
             winner=-1,
             vote_m=(np.nan, np.nan),
             extrema_w=np.full((N_EXTREMA, 3), np.nan),
-            timing_ms=(t_prep, 0.0, 0.0, 0.0, 0.0),
+            timing_ms={**dict.fromkeys(STAGES, 0.0), "prep": ms["prep"]},
             n_points=n,
             heading_rad=float("nan"),
             centroid_w=np.full(3, np.nan),
@@ -399,66 +410,101 @@ class Tracker:
             The scene without the actor, same kind.
         camera : Camera
         """
-        prm = self.params
         clock = _StageClock()
         self._iterations = 0
-        frame = prepare(depth_m, background_m, camera, self.prep)
-        n = int(frame.cloud_w.shape[0])
-        if n < prm.min_points:
-            return self._untracked(clock.lap("prep"), n)
-        cloud = frame.cloud_w
-        tree = cKDTree(cloud)
-        clock.lap("prep")
-        ext = geodesic_extrema(cloud, frame.pixel_index, frame.mask.shape, prm.extrema)
-        ext_w = np.full((N_EXTREMA, 3), np.nan)
-        k = min(N_EXTREMA, ext.points_w.shape[0])
-        ext_w[:k] = ext.points_w[:k]
-        clock.lap("extrema")
-        if k < 5:
-            return self._untracked(clock.ms["prep"], n)
+        obs = self._observe(depth_m, background_m, camera, clock)
+        if isinstance(obs, int):  # too few points or extrema: obs is the point count
+            return self._untracked(clock.ms, obs)
         restart = self.prev_theta is None or not self.prev_tracked
-        theta_loc = None
-        if not restart and prm.mode != "db":
-            assert self.prev_theta is not None
-            start = self._predicted_start()
-            theta_loc = refine(start, tree, cloud, self.corr_model, prm.localopt).theta
-            self._iterations += prm.localopt.iterations
+        theta_loc = None if restart else self._local_hypothesis(obs)
         clock.lap("local_opt")
-        # the heading after the local hypothesis, whose yaw resolves the sign of the
-        # torso plane's axis (viewdir, "Heading through a full turn")
-        ref = theta_loc if theta_loc is not None else (None if restart else self.prev_theta)
-        view = self.view.update(cloud, None if ref is None else float(ref[3]))
-        heading = view.heading_rad
+        heading, raw_heading = self._heading(obs.cloud_w, theta_loc, restart)
         clock.lap("prep")
-        scene = _Scene(ext_w[:k], tree, cloud, frame.centroid_w, view.raw_heading_rad)
-        if restart:
-            best = self._best_candidate(
-                scene, heading, clock, both_signs=self.params.restart_both_signs
-            )
-            if best is None:
-                return self._untracked(clock.ms["prep"], n)
-            winner, final, vote_m = 1, best[1], (float("nan"), best[0])
-            self._track_level(best[0])
-            if self.params.viewdir.heading_sign == "continuous":
-                self.view.set_heading(float(final[3]))
-        else:
-            winner, final, vote_m = self._vote_frame(scene, heading, theta_loc, clock)
+        scene = _Scene(obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, raw_heading)
+        chosen = (
+            self._initialise(scene, heading, clock)
+            if restart
+            else self._vote_frame(scene, heading, theta_loc, clock)
+        )
+        if chosen is None:
+            return self._untracked(clock.ms, obs.n_points)
+        winner, final, vote_m = chosen
         clock.lap("voting")
-        self._remember(final, ext_w[:5])
+        self._remember(final, obs.extrema_w[:5])
         return FrameOutput(
             theta=final.copy(),
             tracked=True,
             winner=winner,
             vote_m=vote_m,
-            extrema_w=ext_w,
-            timing_ms=clock.table(),
-            n_points=n,
+            extrema_w=obs.extrema_w,
+            timing_ms=dict(clock.ms),
+            n_points=obs.n_points,
             heading_rad=float(heading),
-            centroid_w=np.asarray(frame.centroid_w, dtype=np.float64).copy(),
+            centroid_w=np.asarray(obs.centroid_w, dtype=np.float64).copy(),
             iterations=self._iterations,
         )
 
     # --- the parts of a frame ---------------------------------------------------------
+
+    def _observe(
+        self,
+        depth_m: NDArray[np.floating],
+        background_m: NDArray[np.floating],
+        camera: Camera,
+        clock: _StageClock,
+    ) -> _Observation | int:
+        """Preparation (§3, with the cloud's kd-tree) and the 20 geodesic extrema (§3.2).
+
+        Returns the observation, or the number of cloud points when the frame cannot be
+        tracked (fewer than ``min_points`` points, or fewer than five extrema).
+        """
+        frame = prepare(depth_m, background_m, camera, self.prep)
+        n = int(frame.cloud_w.shape[0])
+        if n < self.params.min_points:
+            clock.lap("prep")
+            return n
+        cloud = frame.cloud_w
+        tree = cKDTree(cloud)
+        clock.lap("prep")
+        ext = geodesic_extrema(cloud, frame.pixel_index, frame.mask.shape, self.params.extrema)
+        ext_w = np.full((N_EXTREMA, 3), np.nan)
+        k = min(N_EXTREMA, ext.points_w.shape[0])
+        ext_w[:k] = ext.points_w[:k]
+        clock.lap("extrema")
+        if k < 5:
+            return n
+        return _Observation(cloud, tree, frame.centroid_w, ext_w, k)
+
+    def _local_hypothesis(self, obs: _Observation) -> FloatArray | None:
+        """θ^LocOpt_t: the previous pose refined against this frame (§3.1); none in db mode."""
+        if self.params.mode == "db":
+            return None
+        start = self._predicted_start()
+        return self._refine_on(start, obs.tree, obs.cloud_w, self.params.localopt)
+
+    def _heading(
+        self, cloud_w: FloatArray, theta_loc: FloatArray | None, restart: bool
+    ) -> tuple[float, float]:
+        """The viewing heading after the local hypothesis, whose yaw resolves the sign of
+        the torso plane's axis (viewdir, "Heading through a full turn"): (smoothed, this
+        frame's own fit or NaN), radians."""
+        ref = theta_loc if theta_loc is not None else (None if restart else self.prev_theta)
+        view = self.view.update(cloud_w, None if ref is None else float(ref[3]))
+        return float(view.heading_rad), float(view.raw_heading_rad)
+
+    def _initialise(
+        self, scene: _Scene, heading: float, clock: _StageClock
+    ) -> tuple[int, FloatArray, tuple[float, float]] | None:
+        """A first frame (or one after a lost track): the best database candidate."""
+        best = self._best_candidate(
+            scene, heading, clock, both_signs=self.params.restart_both_signs
+        )
+        if best is None:
+            return None
+        self._track_level(best[0])
+        if self.params.viewdir.heading_sign == "continuous":
+            self.view.set_heading(float(best[1][3]))
+        return 1, best[1], (float("nan"), best[0])
 
     def _remember(self, final: FloatArray, extrema5_w: FloatArray) -> None:
         if self.params.temporal_weight > 0.0:  # the joints feed only the temporal term
@@ -586,8 +632,14 @@ class Tracker:
 
     def _refine(self, theta: FloatArray, scene: _Scene, params: LocalOptParams) -> FloatArray:
         """Local optimisation of one pose against this frame's cloud (§3.1)."""
+        return self._refine_on(theta, scene.tree, scene.cloud_w, params)
+
+    def _refine_on(
+        self, theta: FloatArray, tree: cKDTree, cloud_w: FloatArray, params: LocalOptParams
+    ) -> FloatArray:
+        """:func:`~posetrack.tracking.localopt.refine`, counting the iterations spent."""
         self._iterations += params.iterations
-        return refine(theta, scene.tree, scene.cloud_w, self.corr_model, params).theta
+        return refine(theta, tree, cloud_w, self.corr_model, params).theta
 
     def _vote_frame(
         self, scene: _Scene, heading: float, theta_loc: FloatArray | None, clock: _StageClock
@@ -717,55 +769,122 @@ def track_sequence(
     """
     with SequenceReader(sequence_path) as reader:
         seq = reader.sequence
-        cam = seq.camera
-        bg = seq.background_m
         scale = 1.0
         if params.auto_scale:
             scale = estimate_cloud_scale(reader, db, params)
             params = replace(params, prep=replace(params.prep, cloud_scale=scale))
         tracker = Tracker(db, params)
-        outs: list[FrameOutput] = []
-        f = int(seq.frame_times_s.shape[0])
-        if warm_up and f > 0:
-            tracker.warm_up(reader.read_frame(0), bg, cam)
-        name = f"tracking {seq.name}"
-        for i, depth in enumerate(_frames(reader, 32)):
-            outs.append(tracker.step(depth, bg, cam))
-            if i % 10 == 9 or i == f - 1:
-                report(progress, name, i + 1, f)
-    theta = np.array([o.theta for o in outs])
-    # frames before the first tracked one have no pose: use the first tracked pose's
-    # position so that outputs stay finite, and keep tracked = False there
-    tracked = np.array([o.tracked for o in outs])
-    if np.isnan(theta).any():
-        good = np.flatnonzero(~np.isnan(theta).any(axis=1))
-        fill = theta[good[0]] if good.size else np.zeros(N_DOF)
-        theta[np.isnan(theta).any(axis=1)] = fill
-    joints_w, _ = forward_kinematics(theta, tracker.skeleton)
-    cent = np.array([o.centroid_w for o in outs])
-    # frames without a centroid (not tracked) use the last one seen; before the first,
-    # the mean of those seen (zeros when no frame has a person)
-    seen = np.isfinite(cent).all(axis=1)
+        outs = track_frames(tracker, reader, warm_up=warm_up, progress=progress)
+    return _assemble(
+        seq,
+        outs,
+        tracker,
+        scale,
+        sequence_path=Path(sequence_path),
+        provenance=provenance or {},
+        config=config or {},
+    )
+
+
+def track_frames(
+    tracker: Tracker,
+    reader: SequenceReader,
+    *,
+    warm_up: bool = True,
+    progress: Progress | None = None,
+) -> list[FrameOutput]:
+    """Run ``tracker`` over every frame of an open sequence, streamed in blocks.
+
+    Parameters
+    ----------
+    tracker : Tracker
+        Fresh (or :meth:`Tracker.reset`) for a new sequence.
+    reader : SequenceReader
+    warm_up : bool
+        :meth:`Tracker.warm_up` on the first frame first (see :func:`track_sequence`).
+    progress : Progress, optional
+        Stage ``"tracking <name>"`` over frames.
+
+    Returns
+    -------
+    list of FrameOutput
+        One per frame, in order.
+    """
+    seq = reader.sequence
+    f = reader.n_frames
+    if warm_up and f > 0:
+        tracker.warm_up(reader.read_frame(0), seq.background_m, seq.camera)
+    outs: list[FrameOutput] = []
+    name = f"tracking {seq.name}"
+    for i, depth in enumerate(_frames(reader, 32)):
+        outs.append(tracker.step(depth, seq.background_m, seq.camera))
+        if i % 10 == 9 or i == f - 1:
+            report(progress, name, i + 1, f)
+    return outs
+
+
+def _filled_theta(outs: list[FrameOutput]) -> FloatArray:
+    """θ per frame (F, 42); frames before the first tracked one, which have no pose, take
+    the first tracked pose so that outputs stay finite (their ``tracked`` stays false)."""
+    theta = np.array([o.theta for o in outs], dtype=np.float64).reshape(len(outs), N_DOF)
+    bad = np.isnan(theta).any(axis=1)
+    if bad.any():
+        good = np.flatnonzero(~bad)
+        theta[bad] = theta[good[0]] if good.size else np.zeros(N_DOF)
+    return theta
+
+
+def _filled_centroids(outs: list[FrameOutput]) -> FloatArray:
+    """The cloud centroid per frame (F, 3): an untracked frame takes the last one seen;
+    before the first, the mean of those seen (zeros when no frame has a person)."""
+    cent = np.array([o.centroid_w for o in outs], dtype=np.float64).reshape(len(outs), 3)
+    seen = np.asarray(np.isfinite(cent).all(axis=1), dtype=bool)
     first = cent[seen].mean(axis=0) if seen.any() else np.zeros(3)
-    for i in range(f):
+    for i in range(cent.shape[0]):
         if not seen[i]:
             cent[i] = cent[i - 1] if i > 0 else first
+    return cent
+
+
+def _skin_markers(seq: Sequence, tracker: Tracker, theta: FloatArray) -> FloatArray:
+    """The tracked mesh's vertices at the sequence's ``marker_vertex`` (F, M, 3), frame W;
+    NaN for markers without a vertex."""
+    f = theta.shape[0]
+    if seq.marker_vertex is None:
+        return np.zeros((f, 0, 3))
+    mv = np.asarray(seq.marker_vertex)
+    ok = mv >= 0
+    markers_w = np.full((f, mv.size, 3), np.nan)
+    model = SkinModel.build(tracker.skeleton, tracker.mesh, np.where(ok, mv, 0))
+    for i in range(f):
+        markers_w[i] = model.skin(theta[i])
+    markers_w[:, ~ok] = np.nan
+    return markers_w
+
+
+def _assemble(
+    seq: Sequence,
+    outs: list[FrameOutput],
+    tracker: Tracker,
+    scale: float,
+    *,
+    sequence_path: Path,
+    provenance: dict[str, Any],
+    config: dict[str, Any],
+) -> TrackResult:
+    """The result of a sequence from its frames' outputs: poses, joints, markers and
+    extrema in the camera frame (the cloud scaling undone about each frame's centroid)."""
+    f = len(outs)
+    params = tracker.params
+    theta = _filled_theta(outs)
+    cent = _filled_centroids(outs)
 
     def unscale(p: FloatArray) -> FloatArray:
         c = cent.reshape(f, *([1] * (p.ndim - 2)), 3)
         out: FloatArray = c + (p - c) / scale
         return out
 
-    if seq.marker_vertex is not None:
-        mv = np.asarray(seq.marker_vertex)
-        ok = mv >= 0
-        markers_w = np.full((f, mv.size, 3), np.nan)
-        model = SkinModel.build(tracker.skeleton, tracker.mesh, np.where(ok, mv, 0))
-        for i in range(f):
-            markers_w[i] = model.skin(theta[i])
-        markers_w[:, ~ok] = np.nan
-    else:
-        markers_w = np.zeros((f, 0, 3))
+    joints_w, _ = forward_kinematics(theta, tracker.skeleton)
     return TrackResult(
         sequence_name=seq.name,
         sequence_file=str(sequence_path),
@@ -774,18 +893,18 @@ def track_sequence(
         resolution=params.resolution,
         theta=theta,
         joints_cam=world_to_cam(unscale(joints_w)),
-        markers_cam=world_to_cam(unscale(markers_w)),
+        markers_cam=world_to_cam(unscale(_skin_markers(seq, tracker, theta))),
         winner=np.array([o.winner for o in outs], dtype=np.int8),
         vote_m=np.array([o.vote_m for o in outs], dtype=np.float64),
         extrema_cam=world_to_cam(unscale(np.array([o.extrema_w for o in outs]))),
-        tracked=tracked,
-        timing_ms=np.array([o.timing_ms for o in outs], dtype=np.float64),
+        tracked=np.array([o.tracked for o in outs], dtype=bool),
+        timing_ms=np.array([[o.timing_ms[k] for k in STAGES] for o in outs], dtype=np.float64),
         extra={
             "n_points": np.array([o.n_points for o in outs], dtype=np.int64),
             "heading_rad": np.array([o.heading_rad for o in outs], dtype=np.float64),
             "cloud_scale": np.full(f, scale),
             "localopt_iterations": np.array([o.iterations for o in outs], dtype=np.int64),
         },
-        config=config or {},
-        provenance=provenance or {},
+        config=config,
+        provenance=provenance,
     )

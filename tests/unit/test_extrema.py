@@ -24,7 +24,7 @@ from posetrack.body.skinning import skin
 from posetrack.body.vertex_sets import end_effector_vertices
 from posetrack.camera import Camera, camera_profile, ray_directions
 from posetrack.errors import ConfigError
-from posetrack.synth.raster import rasterize
+from posetrack.raster import rasterize
 from posetrack.synth.scene import CameraPose
 from posetrack.tracking.extrema import (
     ExtremaParams,

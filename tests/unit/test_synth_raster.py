@@ -13,7 +13,7 @@ from posetrack.body.mesh import PART_INDEX, build_mesh
 from posetrack.body.skeleton import N_DOF, default_skeleton
 from posetrack.body.skinning import skin
 from posetrack.camera import Camera, camera_profile, ray_directions
-from posetrack.synth.raster import DEFAULT_NEAR_M, rasterize, zbuffer_to_depth
+from posetrack.raster import DEFAULT_NEAR_M, rasterize, zbuffer_to_depth
 
 SR4000 = camera_profile("sr4000")
 QUAD = np.array([[0, 1, 2], [0, 2, 3]])

@@ -9,7 +9,7 @@ import pytest
 
 from posetrack.camera import Camera, back_project, camera_profile, ray_directions
 from posetrack.errors import ConfigError
-from posetrack.synth.raster import rasterize, zbuffer_to_depth
+from posetrack.raster import rasterize, zbuffer_to_depth
 from posetrack.synth.scene import (
     CameraPose,
     SceneParams,

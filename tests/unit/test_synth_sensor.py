@@ -9,7 +9,7 @@ import pytest
 
 from posetrack.camera import CAMERA_PROFILES, camera_profile
 from posetrack.errors import ConfigError
-from posetrack.synth.raster import rasterize, zbuffer_to_depth
+from posetrack.raster import rasterize, zbuffer_to_depth
 from posetrack.synth.sensor import SENSOR_PROFILES, SensorParams, apply_sensor, sensor_profile
 
 SR4000 = camera_profile("sr4000")

@@ -1,4 +1,5 @@
-"""A z-buffer triangle rasteriser for depth images (numba kernel).
+"""A z-buffer triangle rasteriser for depth images (numba kernel), used by the simulator
+(``posetrack.synth``) and by the tracker (``auto_scale``); it depends on the camera only.
 
 Strategy
 --------
