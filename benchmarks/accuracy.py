@@ -110,7 +110,8 @@ def _toml_value(v: Any) -> str:
 
 
 def _tracker_params(config: Path | None, mode: str) -> Any:
-    from posetrack.config import load_config, params_from_mapping
+    from posetrack.config import load_config
+    from posetrack.params import params_from_mapping
     from posetrack.tracking.tracker import TrackerParams
 
     cfg = load_config(config)
@@ -137,7 +138,9 @@ def _database(train: Path, work: Path, reuse: bool, config: Path | None) -> Path
     path = work / f"db-{hashlib.sha256(key.encode()).hexdigest()[:12]}.h5"
     if reuse and path.is_file():
         return path
-    db, _ = build_database([train], cfg, command="benchmarks/accuracy.py")
+    db, _ = build_database(
+        [train], params=cfg.database, shape=cfg.model, ik=cfg.ik, command="benchmarks/accuracy.py"
+    )
     write_database(db, path)
     return path
 

@@ -19,8 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from posetrack import __version__
-from posetrack.config import Config, DatabaseParams
-from posetrack.database.build import poses_from_motions
+from posetrack.database.build import DatabaseParams, poses_from_motions
 from posetrack.database.sampling import farthest_point_sampling
 from posetrack.paths import cmu_root
 from posetrack.provenance import git_revision
@@ -69,9 +68,8 @@ def bench_build_db(train: Path, out_dir: Path) -> dict[str, Any]:
     t0 = time.perf_counter()
     n_parsed = sum(read_source(p).n_frames for p in find_motion_files([train]))
     parse_s = time.perf_counter() - t0
-    cfg = Config()
     t0 = time.perf_counter()
-    poses = poses_from_motions([train], cfg)
+    poses = poses_from_motions([train])
     read_fit = time.perf_counter() - t0
     n = poses.theta.shape[0]
     sweep = []
@@ -206,7 +204,6 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
     import numpy as np
 
     from posetrack.camera import camera_profile
-    from posetrack.config import Config
     from posetrack.database.build import build_database
     from posetrack.io.result import STAGES
     from posetrack.io.sequence import read_sequence, write_sequence
@@ -219,7 +216,7 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
     from posetrack.tracking.prepare import PrepParams, prepare
     from posetrack.tracking.tracker import Tracker, TrackerParams, track_sequence
 
-    db, _ = build_database([cmu / "train"], Config())
+    db, _ = build_database([cmu / "train"])
     cam = camera_profile("sr4000")
     rows: list[dict[str, Any]] = []
     fig3: dict[str, Any] = {}

@@ -7,51 +7,50 @@ import json
 from pathlib import Path
 
 import click
-from posetrack_cli.options import command_line, config_option, load_cli_config
+from posetrack_cli.options import (
+    command_line,
+    config_option,
+    config_with_flags,
+    keyword_default,
+    out_option,
+    resolution_option,
+)
 
-from posetrack.evaluation.report import bench_extrema as run_bench
+from posetrack.config import Config
 from posetrack.io.atomic import check_output_path, write_text_atomic
+from posetrack.tracking.extrema_bench import bench_extrema as run_bench
 
 
 @click.command("bench-extrema")
 @click.argument("sequence", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="JSON file for the per-n costs (read by posetrack evaluate --extrema).",
-)
+@out_option("file", help="JSON file for the per-n costs (read by posetrack evaluate --extrema).")
 @click.option(
     "--frames",
     type=click.IntRange(min=1),
-    default=10,
+    default=keyword_default(run_bench, "frames"),
     show_default=True,
     help="Frames measured, evenly spaced over the sequence.",
 )
 @click.option(
     "--repeats",
     type=click.IntRange(min=1),
-    default=3,
+    default=keyword_default(run_bench, "repeats"),
     show_default=True,
     help="Timed runs per measurement (medians are kept).",
 )
-@click.option("--resolution", type=click.Choice(["full", "half"]), default=None, help="[full]")
+@resolution_option
 @config_option
 def bench_extrema(
     sequence: Path,
     out_path: Path,
     frames: int,
     repeats: int,
-    resolution: str | None,
-    config_path: Path | None,
+    resolution: str,
+    config: Config,
 ) -> None:
     """Measure the incremental and the restart Dijkstra per extremum on SEQUENCE frames."""
     check_output_path(out_path)
-    cfg = load_cli_config(config_path)
-    params = cfg.tracker_params
-    if resolution is not None:
-        params = dataclasses.replace(params, resolution=resolution)
+    params = config_with_flags(config).tracker_params  # --resolution over the file
     conf = {"tracker": dataclasses.asdict(params)}
     data = run_bench(
         sequence, params, frames=frames, repeats=repeats, command=command_line(), config=conf

@@ -8,9 +8,17 @@ from pathlib import Path
 
 import click
 import numpy as np
-from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
+from posetrack_cli.options import (
+    command_line,
+    config_field_option,
+    config_option,
+    config_with_flags,
+    out_option,
+    quiet_option,
+)
 from posetrack_cli.progress import ClickProgress
 
+from posetrack.config import Config
 from posetrack.database.build import build_database
 from posetrack.database.coverage import motion_coverage
 from posetrack.database.sampling import min_pairwise_distance
@@ -20,37 +28,28 @@ from posetrack.io.atomic import check_output_path
 
 @click.command("build-db")
 @click.argument("paths", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="The database file to write (HDF5).",
-)
-@click.option(
+@out_option("file", help="The database file to write (HDF5).")
+@config_field_option(
+    "database.threshold_m",
     "--threshold-m",
-    type=float,
-    default=None,
-    help="Sampling threshold: mean joint distance in metres [default 0.018].",
+    help="Sampling threshold: mean joint distance in metres.",
 )
-@click.option(
-    "--frame-step", type=int, default=None, help="Use every n-th input frame [default 1]."
-)
-@click.option(
+@config_field_option("database.frame_step", "--frame-step", help="Use every n-th input frame.")
+@config_field_option(
+    "database.mirror",
     "--mirror/--no-mirror",
-    default=None,
     help="Add the left-right mirrored pose of every input pose before the selection "
-    "[default: mirror; --no-mirror is the paper's database].",
+    "(--no-mirror is the paper's database).",
 )
 @config_option
 @quiet_option
 def build_db(
     paths: tuple[Path, ...],
     out_path: Path,
-    threshold_m: float | None,
-    frame_step: int | None,
-    mirror: bool | None,
-    config_path: Path | None,
+    threshold_m: float,
+    frame_step: int,
+    mirror: bool,
+    config: Config,
     quiet: bool,
 ) -> None:
     """Build a pose database from motion capture (ASF/AMC, BVH): files or folders.
@@ -60,17 +59,16 @@ def build_db(
     closer than the threshold, and their end-effector features stored.
     """
     check_output_path(out_path)  # before the minutes of work, not after
-    cfg = load_cli_config(config_path)
-    db_params = cfg.database
-    if threshold_m is not None:
-        db_params = dataclasses.replace(db_params, threshold_m=threshold_m)
-    if frame_step is not None:
-        db_params = dataclasses.replace(db_params, frame_step=frame_step)
-    if mirror is not None:
-        db_params = dataclasses.replace(db_params, mirror=mirror)
-    cfg = dataclasses.replace(cfg, database=db_params)
+    cfg = config_with_flags(config)  # --threshold-m, --frame-step, --mirror over the file
     with ClickProgress(enabled=not quiet) as bar:
-        db, stats = build_database(paths, cfg, command=command_line(), progress=bar)
+        db, stats = build_database(
+            paths,
+            params=cfg.database,
+            shape=cfg.model,
+            ik=cfg.ik,
+            command=command_line(),
+            progress=bar,
+        )
     write_database(db, out_path)
     t = stats.seconds
     n_read = stats.n_input_poses - stats.n_input_mirrored
@@ -104,7 +102,7 @@ def db_info(
     motions: tuple[Path, ...],
     coverage: bool,
     as_json: bool,
-    config_path: Path | None,
+    config: Config,
     quiet: bool,
 ) -> None:
     """Summarise a pose database, including the smallest distance between two poses.
@@ -120,9 +118,8 @@ def db_info(
     db = read_database(db_path)
     cov: list[dict[str, float | int | str]] = []
     if coverage:
-        cfg = load_cli_config(config_path)
         with ClickProgress(enabled=not quiet) as bar:
-            cov = [c.summary() for c in motion_coverage(db, motions, ik=cfg.ik, progress=bar)]
+            cov = [c.summary() for c in motion_coverage(db, motions, ik=config.ik, progress=bar)]
     dmin, a, b = min_pairwise_distance(db.joints_m)
     files = sorted(set(db.source_file.tolist()))
     prov = db.provenance

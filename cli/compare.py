@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+from posetrack_cli.options import keyword_default
 
 from posetrack.evaluation.compare import compare_reports
 from posetrack.io.atomic import write_text_atomic
@@ -16,21 +17,21 @@ from posetrack.io.atomic import write_text_atomic
 @click.option(
     "--tolerance-mm",
     type=click.FloatRange(min=0.0),
-    default=2.0,
+    default=keyword_default(compare_reports, "tolerance_mm"),
     show_default=True,
     help="Largest allowed increase of a mean error (overall or per sequence), millimetres.",
 )
 @click.option(
     "--tolerance-pct",
     type=click.FloatRange(min=0.0),
-    default=10.0,
+    default=keyword_default(compare_reports, "tolerance_pct"),
     show_default=True,
     help="Largest allowed drop of the feature accuracy, points of percent.",
 )
 @click.option(
     "--tolerance-tracked-pct",
     type=click.FloatRange(min=0.0),
-    default=1.0,
+    default=keyword_default(compare_reports, "tolerance_tracked_pct"),
     show_default=True,
     help="Largest allowed drop of the share of frames tracked, points of percent.",
 )

@@ -5,10 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from posetrack_cli.options import quiet_option
+from posetrack_cli.options import keyword_default, quiet_option
 from posetrack_cli.progress import ClickProgress
 
-from posetrack.datasets_fetch import CMU_BASE_URL, fetch_cmu
+from posetrack.datasets_fetch import fetch_cmu
 from posetrack.io.atomic import check_output_path
 
 
@@ -28,7 +28,7 @@ def datasets() -> None:
 )
 @click.option(
     "--base-url",
-    default=CMU_BASE_URL,
+    default=keyword_default(fetch_cmu, "base_url"),
     show_default=True,
     help="URL of the folder holding SS/SS.asf and SS/SS_TT.amc.",
 )
@@ -40,7 +40,7 @@ def datasets() -> None:
 @click.option(
     "--retries",
     type=click.IntRange(min=0),
-    default=3,
+    default=keyword_default(fetch_cmu, "retries"),
     show_default=True,
     help="Further attempts per file after a broken transfer.",
 )
@@ -48,7 +48,7 @@ def datasets() -> None:
     "--timeout",
     "timeout_s",
     type=click.FloatRange(min=0.0, min_open=True),
-    default=60.0,
+    default=keyword_default(fetch_cmu, "timeout_s"),
     show_default=True,
     help="Socket timeout per request, seconds.",
 )
@@ -56,7 +56,7 @@ def datasets() -> None:
     "--retry-wait",
     "backoff_s",
     type=click.FloatRange(min=0.0),
-    default=1.0,
+    default=keyword_default(fetch_cmu, "backoff_s"),
     show_default=True,
     help="Seconds to wait before retry k, times k.",
 )

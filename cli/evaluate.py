@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from posetrack_cli.options import command_line
+from posetrack_cli.options import command_line, out_option, sequence_dirs_option
 
 from posetrack.evaluation.report import evaluate as run_evaluation
 from posetrack.evaluation.report import read_extrema_cost, write_report
@@ -16,13 +16,7 @@ EXIT_INCOMPLETE = 3
 
 @click.command("evaluate")
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@click.option(
-    "--out",
-    "out_dir",
-    required=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Report folder (report.json, report.md, *.csv, figures/).",
-)
+@out_option("folder", help="Report folder (report.json, report.md, *.csv, figures/).")
 @click.option(
     "--extrema",
     "extrema_path",
@@ -30,14 +24,7 @@ EXIT_INCOMPLETE = 3
     default=None,
     help="Extrema cost per n (posetrack bench-extrema), for the Fig. 3 plot.",
 )
-@click.option(
-    "--sequences",
-    "sequence_dirs",
-    multiple=True,
-    type=click.Path(exists=True, file_okay=False, path_type=Path),
-    help="A folder to look for the tracked sequences in first (moved sequences are found "
-    "by name or by SHA-256); repeatable.",
-)
+@sequence_dirs_option
 @click.option(
     "--allow-changed-sequence",
     is_flag=True,
@@ -77,8 +64,8 @@ def evaluate(
     )
     write_report(report, out_dir)
     mean = report.overall_mean_error_mm
-    ov = report.data["overall"]
-    p = report.data["primary"]
+    ov = report.overall.summary()
+    p = report.primary
     click.echo(f"report: {out_dir / 'report.md'}")
     if mean is not None:
         figure = f"{mean:.1f} mm"
@@ -87,7 +74,7 @@ def evaluate(
     else:
         figure = "n/a (no ground-truth markers)"
     click.echo(
-        f"mean marker error ({p['mode']}, {p['resolution']}): {figure}, over the tracked "
+        f"mean marker error ({p.mode}, {p.resolution}): {figure}, over the tracked "
         f"frames: {ov.get('n_tracked')} of {ov.get('n_frames')}"
     )
     for w in report.warnings:

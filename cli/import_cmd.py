@@ -6,14 +6,12 @@ from pathlib import Path
 from typing import cast
 
 import click
-from posetrack_cli.options import command_line, quiet_option
+from posetrack_cli.options import command_line, field_default, out_option, quiet_option
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.camera import DepthKind
 from posetrack.io.atomic import check_output_path
 from posetrack.io.depth_import import ImportParams, import_depth_folder
-
-_DEFAULTS = ImportParams()
 
 
 @click.command("import")
@@ -27,13 +25,7 @@ _DEFAULTS = ImportParams()
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     help="Camera intrinsics JSON: fx, fy, cx, cy, width, height [, fps, depth_kind].",
 )
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="The sequence file to write (HDF5).",
-)
+@out_option("file", help="The sequence file to write (HDF5).")
 @click.option(
     "--background",
     "background_path",
@@ -45,7 +37,7 @@ _DEFAULTS = ImportParams()
 @click.option(
     "--background-frames",
     type=click.IntRange(min=1),
-    default=_DEFAULTS.background_frames,
+    default=field_default(ImportParams, "background_frames"),
     show_default=True,
     help="Frames whose per-pixel maximum is the background when --background is not given.",
 )
@@ -71,7 +63,7 @@ _DEFAULTS = ImportParams()
 @click.option("--name", default=None, help="Sequence name [default: the folder's name].")
 @click.option(
     "--pattern",
-    default=_DEFAULTS.pattern,
+    default=field_default(ImportParams, "pattern"),
     show_default=True,
     help="Glob of the depth frame files inside FOLDER.",
 )

@@ -5,22 +5,29 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
+from posetrack_cli.options import field_default, out_option
 
 from posetrack.io.atomic import check_output_path
 from posetrack.mocap.procedural import PROCEDURAL_MOTIONS, ProceduralParams, write_procedural_set
 
 
 @click.command("make-motions")
+@out_option("folder", help="Folder to write <name>.bvh files into.")
 @click.option(
-    "--out",
-    "out_dir",
-    required=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Folder to write <name>.bvh files into.",
+    "--seconds",
+    type=click.FloatRange(0.1, 600.0),
+    default=field_default(ProceduralParams, "seconds"),
+    show_default=True,
 )
-@click.option("--seconds", type=click.FloatRange(0.1, 600.0), default=4.0, show_default=True)
-@click.option("--fps", type=click.FloatRange(1.0, 1000.0), default=120.0, show_default=True)
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option(
+    "--fps",
+    type=click.FloatRange(1.0, 1000.0),
+    default=field_default(ProceduralParams, "fps"),
+    show_default=True,
+)
+@click.option(
+    "--seed", type=int, default=field_default(ProceduralParams, "seed"), show_default=True
+)
 @click.option(
     "--motion",
     "names",

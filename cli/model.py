@@ -8,11 +8,13 @@ from pathlib import Path
 
 import click
 import numpy as np
+from posetrack_cli.options import config_field_option, config_option, out_option
 
 from posetrack.body.mesh import build_mesh
 from posetrack.body.preview import render_preview
 from posetrack.body.skeleton import N_DOF, BodyShape, default_skeleton, forward_kinematics
 from posetrack.body.skinning import skin
+from posetrack.config import Config
 from posetrack.io.atomic import check_output_path, ensure_folder, output_error
 from posetrack.io.obj import write_obj
 
@@ -73,19 +75,14 @@ def _writing(path: Path) -> Iterator[None]:
 
 
 def _shape_options(f: click.decorators.FC) -> click.decorators.FC:
+    """The ``[model]`` fields as options (defaults: BodyShape's, then --config's)."""
     for name, flag, text in reversed(_SHAPE_FLAGS):
-        f = click.option(flag, name, type=float, default=1.0, show_default=True, help=f"{text}.")(f)
+        f = config_field_option(f"model.{name}", flag, name, help=f"{text}.")(f)
     return f
 
 
 @click.command("model")
-@click.option(
-    "--out",
-    "out_path",
-    required=True,
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="The Wavefront OBJ file to write.",
-)
+@out_option("file", help="The Wavefront OBJ file to write.")
 @click.option(
     "--png",
     "png_path",
@@ -107,6 +104,7 @@ def _shape_options(f: click.decorators.FC) -> click.decorators.FC:
     help="Frame number as the motion file counts it [default: its first frame].",
 )
 @_shape_options
+@config_option
 def model(
     out_path: Path,
     png_path: Path | None,
@@ -117,11 +115,13 @@ def model(
     arm_length: float,
     leg_length: float,
     torso_length: float,
+    config: Config,
 ) -> None:
     """Write the body model's mesh as OBJ: the rest pose, or posed by a mocap frame.
 
-    The model is the default skeleton reshaped by the shape options; with --motion its
-    pose (θ) is taken from the file, not its bone lengths.
+    The model is the default skeleton reshaped by the shape options (or the [model]
+    table of --config; the options beat it); with --motion its pose (θ) is taken from
+    the file, not its bone lengths.
     """
     if frame is not None and motion_path is None:
         raise click.UsageError("--frame needs --motion")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from posetrack_cli.options import quiet_option
+from posetrack_cli.options import keyword_default, out_option, quiet_option, sequence_dirs_option
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.database.store import read_database
@@ -30,11 +30,8 @@ from posetrack.render import (
     show_default=True,
     help="Frames A:B (0-based, B excluded, like a Python slice); a single N for one frame.",
 )
-@click.option(
-    "--out",
-    "out",
-    required=True,
-    type=click.Path(path_type=Path),
+@out_option(
+    "any",
     help="A folder (one PNG per frame), a file name with {frame} (one PNG per frame), "
     "a .png file (one frame) or a .gif file (an animated GIF).",
 )
@@ -54,15 +51,13 @@ from posetrack.render import (
     help="The tracked sequence, when it is no longer where the result says (drawn on even "
     "if it changed since it was tracked, with a warning).",
 )
+@sequence_dirs_option
 @click.option(
-    "--sequences",
-    "sequence_dirs",
-    multiple=True,
-    type=click.Path(exists=True, file_okay=False, path_type=Path),
-    help="A folder to look for the tracked sequence in first (a moved sequence is found by "
-    "name or by SHA-256); repeatable.",
+    "--dpi",
+    type=click.FloatRange(min=10.0),
+    default=keyword_default(render_result, "dpi"),
+    show_default=True,
 )
-@click.option("--dpi", type=click.FloatRange(min=10.0), default=80.0, show_default=True)
 @quiet_option
 def render(
     result_path: Path,

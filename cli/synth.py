@@ -7,10 +7,19 @@ from pathlib import Path
 
 import click
 from posetrack_cli import interrupt
-from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
+from posetrack_cli.options import (
+    command_line,
+    config_field_option,
+    config_option,
+    config_with_flags,
+    flags_given,
+    out_option,
+    quiet_option,
+)
 from posetrack_cli.progress import ClickProgress
 
 from posetrack.camera import CAMERA_PROFILES, camera_profile
+from posetrack.config import Config
 from posetrack.io.depth_import import read_intrinsics
 from posetrack.paths import cmu_root
 from posetrack.synth.run import jobs_for_motions, jobs_for_suite, render_jobs
@@ -19,13 +28,7 @@ from posetrack.synth.suites import SUITES
 
 @click.command("synth")
 @click.argument("motions", nargs=-1, type=click.Path(exists=True, path_type=Path))
-@click.option(
-    "--out",
-    "out_dir",
-    required=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Folder for the sequence files (<name>.h5) and suite.json.",
-)
+@out_option("folder", help="Folder for the sequence files (<name>.h5) and suite.json.")
 @click.option("--suite", type=click.Choice(list(SUITES)), default=None, help="Render a suite.")
 @click.option(
     "--camera",
@@ -40,11 +43,17 @@ from posetrack.synth.suites import SUITES
     default=None,
     help="Intrinsics JSON (as for `posetrack import`) instead of a profile.",
 )
-@click.option("--seed", type=int, default=None, help="Seed of all randomness [default 0].")
-@click.option("--heading-deg", type=float, default=None, help="Actor heading, ±45° [0].")
-@click.option("--max-seconds", type=float, default=None, help="Render at most this much.")
-@click.option("--actor-height-scale", type=float, default=None, help="[1.05]")
-@click.option("--actor-girth-scale", type=float, default=None, help="[1.10]")
+@config_field_option("synth.seed", "--seed", help="Seed of all randomness.")
+@config_field_option("synth.heading_deg", "--heading-deg", help="Actor heading, degrees, ±45°.")
+@config_field_option(
+    "synth.max_seconds", "--max-seconds", help="Render at most this many seconds of each motion."
+)
+@config_field_option(
+    "synth.actor_height_scale", "--actor-height-scale", help="The actor's height scale."
+)
+@config_field_option(
+    "synth.actor_girth_scale", "--actor-girth-scale", help="The actor's girth scale."
+)
 @config_option
 @quiet_option
 def synth(
@@ -53,12 +62,12 @@ def synth(
     suite: str | None,
     camera: str,
     intrinsics: Path | None,
-    seed: int | None,
-    heading_deg: float | None,
+    seed: int,
+    heading_deg: float,
     max_seconds: float | None,
-    actor_height_scale: float | None,
-    actor_girth_scale: float | None,
-    config_path: Path | None,
+    actor_height_scale: float,
+    actor_girth_scale: float,
+    config: Config,
     quiet: bool,
 ) -> None:
     """Render depth sequences of MOTIONS (or of a --suite) with a simulated ToF camera.
@@ -68,19 +77,13 @@ def synth(
     """
     if bool(motions) == bool(suite):
         raise click.UsageError("give either MOTION files or --suite, not both or neither")
-    cfg = load_cli_config(config_path)
-    flags = {
-        "seed": seed,
-        "heading_deg": heading_deg,
-        "max_seconds": max_seconds,
-        "actor_height_scale": actor_height_scale,
-        "actor_girth_scale": actor_girth_scale,
-    }
-    given = {k: v for k, v in flags.items() if v is not None}
-    params = dataclasses.replace(cfg.synth, **given)
+    cfg = config_with_flags(config)  # --seed, --heading-deg ... over the file's [synth]
+    params = cfg.synth
     if suite is not None:
+        # the suite's entries keep their own settings but for those the file or a flag set
+        given = {name for table, name in flags_given() if table == "synth"}
         file_keys = {f.name for f in dataclasses.fields(params)} & set(cfg.synth_keys)
-        overrides = {k: getattr(params, k) for k in file_keys | set(given)}
+        overrides = {k: getattr(params, k) for k in file_keys | given}
         overrides.pop("seed", None)
         jobs = jobs_for_suite(suite, params.seed, cmu_root(), overrides=overrides)
     else:

@@ -7,9 +7,18 @@ from pathlib import Path
 
 import click
 from posetrack_cli import interrupt
-from posetrack_cli.options import command_line, config_option, load_cli_config, quiet_option
+from posetrack_cli.options import (
+    command_line,
+    config_field_option,
+    config_option,
+    config_with_flags,
+    out_option,
+    quiet_option,
+    resolution_option,
+)
 from posetrack_cli.progress import ClickProgress
 
+from posetrack.config import Config
 from posetrack.database.store import read_database
 from posetrack.errors import SequenceError
 from posetrack.evaluation.metrics import no_person_frames
@@ -34,21 +43,14 @@ def result_name(sequence_name: str, mode: str, resolution: str) -> str:
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     help="The pose database (posetrack build-db).",
 )
-@click.option(
-    "--out",
-    "out_dir",
-    required=True,
-    type=click.Path(file_okay=False, path_type=Path),
-    help="Folder for the result files (<sequence>.<mode>[.half].h5).",
-)
-@click.option(
+@out_option("folder", help="Folder for the result files (<sequence>.<mode>[.half].h5).")
+@config_field_option(
+    "tracker.mode",
     "--mode",
-    type=click.Choice(["hybrid", "local", "db"]),
-    default=None,
     help="hybrid (the paper's method), local (local optimisation only) or db "
-    "(database lookup only) [hybrid].",
+    "(database lookup only).",
 )
-@click.option("--resolution", type=click.Choice(["full", "half"]), default=None, help="[full]")
+@resolution_option
 @click.option(
     "--overwrite",
     is_flag=True,
@@ -61,10 +63,10 @@ def track(
     sequences: tuple[Path, ...],
     db_path: Path,
     out_dir: Path,
-    mode: str | None,
-    resolution: str | None,
+    mode: str,
+    resolution: str,
     overwrite: bool,
-    config_path: Path | None,
+    config: Config,
     quiet: bool,
 ) -> None:
     """Track full-body pose in depth SEQUENCES (files or folders of .h5 sequences).
@@ -72,12 +74,7 @@ def track(
     Every input needs its own sequence name, and result files that exist are not
     replaced without --overwrite (both are one-line errors, exit 2, before tracking).
     """
-    cfg = load_cli_config(config_path)
-    params = cfg.tracker_params
-    if mode is not None:
-        params = dataclasses.replace(params, mode=mode)
-    if resolution is not None:
-        params = dataclasses.replace(params, resolution=resolution)
+    params = config_with_flags(config).tracker_params  # --mode, --resolution over the file
     files: list[Path] = []
     for s in sequences:
         if s.is_dir():

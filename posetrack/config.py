@@ -3,23 +3,31 @@
 A configuration file has one table per stage (``[model]``, ``[database]`` ...); each key
 is a field of that stage's dataclass.  Unknown tables, unknown keys and values of the
 wrong type are errors that name the file and the key.  Command-line flags beat the file,
-the file beats the defaults.  The resolved configuration is recorded with every output.
+the file beats the defaults (the command-line layer applies the flags,
+:mod:`posetrack_cli.options`).  The resolved configuration is recorded with every output.
+
+This module sits at the top of the library: it imports every stage's dataclass, and no
+module under ``posetrack/`` imports it.  Stage functions take their own typed parameters
+(``build_database(paths, params=DatabaseParams(...), shape=..., ik=...)``), which the
+callers above (the command line, benchmarks, tests) take from a :class:`Config`.
+:class:`~posetrack.database.build.DatabaseParams` and
+:func:`~posetrack.params.params_from_mapping` live below and are re-exported here.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import tomllib
-import types
 import typing
-from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from posetrack.body.ik import IKParams
 from posetrack.body.skeleton import BodyShape
+from posetrack.database.build import DatabaseParams
 from posetrack.errors import ConfigError
+from posetrack.params import params_from_mapping
 from posetrack.synth.scene import SceneParams
 from posetrack.synth.sensor import SensorParams
 from posetrack.synth.synthesize import SynthParams
@@ -37,43 +45,6 @@ __all__ = [
     "params_from_mapping",
     "to_dict",
 ]
-
-T = TypeVar("T")
-
-
-@dataclass(frozen=True)
-class DatabaseParams:
-    """Parameters of the pose database (paper §2, "Pose database").
-
-    Attributes
-    ----------
-    threshold_m : float
-        Greedy sampling stops when the largest distance of an input pose to the selected
-        set falls below this (mean joint distance, metres; the paper's 1.8 cm).
-    start_index : int
-        Index (in input order) of the pose the greedy selection starts from.
-    frame_step : int
-        Use every ``frame_step``-th frame of each input motion (1 = all frames).
-    mirror : bool
-        Add the left–right mirrored pose of every input pose to the input set before the
-        greedy selection (:mod:`posetrack.body.mirror`; a step beyond the paper, on by
-        default; ``False`` is the paper's database).
-    """
-
-    threshold_m: float = 0.018
-    start_index: int = 0
-    frame_step: int = 1
-    mirror: bool = True
-
-    def __post_init__(self) -> None:
-        if not self.threshold_m > 0:
-            raise ConfigError(f"database.threshold_m must be > 0, got {self.threshold_m}")
-        if self.frame_step < 1:
-            raise ConfigError(f"database.frame_step must be >= 1, got {self.frame_step}")
-        if self.start_index < 0:
-            raise ConfigError(f"database.start_index must be >= 0, got {self.start_index}")
-        if not isinstance(self.mirror, bool):
-            raise ConfigError(f"database.mirror must be true or false, got {self.mirror!r}")
 
 
 @dataclass(frozen=True)
@@ -110,63 +81,6 @@ class Config:
             lookup=self.lookup,
             localopt=self.localopt,
         )
-
-
-def _field_types(cls: type) -> dict[str, Any]:
-    hints = typing.get_type_hints(cls)
-    return {f.name: hints[f.name] for f in fields(cls)}
-
-
-def _check_type(value: Any, typ: Any) -> bool:
-    if typ is float:
-        return isinstance(value, int | float) and not isinstance(value, bool)
-    if typ is int:
-        return isinstance(value, int) and not isinstance(value, bool)
-    if typ is bool:
-        return isinstance(value, bool)
-    if typ is str:
-        return isinstance(value, str)
-    origin = typing.get_origin(typ)
-    if origin in (typing.Union, types.UnionType):
-        return any(_check_type(value, a) for a in typing.get_args(typ))
-    if typ is type(None):
-        return value is None
-    return True
-
-
-def params_from_mapping(
-    cls: type[T], mapping: Mapping[str, Any], *, where: str, base: T | None = None
-) -> T:
-    """Build a parameter dataclass from a mapping, rejecting unknown keys and bad types.
-
-    Parameters
-    ----------
-    cls : dataclass type
-    mapping : mapping
-        Keys are field names.
-    where : str
-        Used in error messages (e.g. ``"config.toml [database]"``).
-    base : instance of cls, optional
-        Values not in ``mapping`` come from here (default: the dataclass defaults).
-    """
-    types_ = _field_types(cls)
-    unknown = sorted(set(mapping) - set(types_))
-    if unknown:
-        raise ConfigError(
-            f"{where}: unknown key(s) {', '.join(unknown)} (known: {', '.join(sorted(types_))})"
-        )
-    for k, v in mapping.items():
-        if not _check_type(v, types_[k]):
-            raise ConfigError(f"{where}: {k} = {v!r} is not of type {types_[k]}")
-    start = base if base is not None else cls()
-    try:
-        values = {
-            k: (float(v) if types_[k] is float else tuple(v) if isinstance(v, list) else v)
-            for k, v in mapping.items()
-        }
-        return dataclasses.replace(start, **values)  # type: ignore[type-var]
-    except (ValueError, TypeError) as exc:
-        raise ConfigError(f"{where}: {exc}") from exc
 
 
 def load_config(path: str | Path | None) -> Config:

@@ -12,11 +12,15 @@ from pathlib import Path
 __all__ = [
     "ConfigError",
     "DatabaseError",
+    "DepthImportError",
+    "EvaluationError",
     "InputFileError",
     "Interrupted",
     "MocapFormatError",
     "OutputError",
     "PosetrackError",
+    "ReportError",
+    "ResultError",
     "SequenceError",
     "SkeletonMapError",
 ]
@@ -77,6 +81,18 @@ class SequenceError(InputFileError):
     """A benchmark sequence file is missing, malformed, truncated or of an unknown schema."""
 
 
+class ResultError(InputFileError):
+    """A tracking-result file is missing, malformed or of an unknown schema."""
+
+
+class DepthImportError(InputFileError):
+    """An input of ``posetrack import`` is unreadable or inconsistent.
+
+    A depth PNG (not a PNG, not 16-bit grayscale, another size), the intrinsics JSON
+    (missing or bad keys) or the marker CSV (a bad line, located by line number).
+    """
+
+
 class ConfigError(PosetrackError):
     """A configuration file or value is invalid (unknown key, wrong type, out of range)."""
 
@@ -107,3 +123,11 @@ class Interrupted(KeyboardInterrupt):
     lets it pass after removing its partial output (temporary files are removed by
     :func:`posetrack.io.atomic.atomic_path`).
     """
+
+
+class EvaluationError(InputFileError):
+    """An input of the evaluation is missing or does not match (one line, file named)."""
+
+
+class ReportError(InputFileError):
+    """An evaluation report is unreadable or lacks a required key."""

@@ -1,13 +1,18 @@
-"""The provenance record written beside (or into) every output.
+"""The provenance record written beside (or into) every output, and posetrack's JSON.
 
-It says which command made the output, with which configuration, by which version of
-posetrack (and git revision when run from a checkout), from which input files (SHA-256).
+The record says which command made the output, with which configuration, by which
+version of posetrack (and git revision when run from a checkout), from which input files
+(SHA-256).  :func:`to_json` is the one JSON encoder of posetrack's outputs (provenance,
+settings, reports): sorted keys, numpy scalars and arrays as numbers and lists, paths as
+text.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
+import math
 import platform
 import subprocess
 import sys
@@ -19,7 +24,14 @@ import numpy as np
 
 from posetrack import __version__
 
-__all__ = ["file_sha256", "git_revision", "make_provenance", "provenance_json"]
+__all__ = [
+    "file_sha256",
+    "git_revision",
+    "json_default",
+    "make_provenance",
+    "provenance_json",
+    "to_json",
+]
 
 
 def file_sha256(path: str | Path, chunk_bytes: int = 1 << 20) -> str:
@@ -98,13 +110,54 @@ def make_provenance(
 
 
 def provenance_json(record: Mapping[str, Any]) -> str:
-    """The record as canonical JSON (sorted keys)."""
-    return json.dumps(record, sort_keys=True, indent=1, default=_default)
+    """The record as canonical JSON (sorted keys; :func:`to_json`)."""
+    return to_json(record)
 
 
-def _default(o: object) -> object:
+def to_json(value: object, *, indent: int | None = 1, finite: bool = False) -> str:
+    """JSON text of an output: sorted keys, numpy values and paths encoded (:func:`json_default`).
+
+    Parameters
+    ----------
+    value : object
+        Dicts, lists, strings, numbers, booleans, ``None``, numpy scalars and arrays, paths.
+    indent : int or None
+        Spaces per level (``None``: all on one line).
+    finite : bool
+        Strict JSON: a NaN or infinite numpy scalar becomes ``null``, and any other
+        non-finite number is a ``ValueError`` (else they are written as ``NaN``,
+        ``Infinity``, which Python reads back).
+
+    Raises
+    ------
+    TypeError
+        A value of another type.
+
+    Examples
+    --------
+    >>> to_json({"b": np.int64(2), "a": Path("x")}, indent=None)
+    '{"a": "x", "b": 2}'
+    >>> to_json([np.float32("nan")], indent=None, finite=True)
+    '[null]'
+    """
+    return json.dumps(
+        value,
+        sort_keys=True,
+        indent=indent,
+        allow_nan=not finite,
+        default=functools.partial(json_default, finite=finite),
+    )
+
+
+def json_default(o: object, *, finite: bool = False) -> object:
+    """The ``default`` of :func:`json.dumps` for :func:`to_json`.
+
+    Numpy scalars become Python numbers (``None`` for a NaN or infinite one when
+    ``finite``), numpy arrays lists, paths strings; anything else is a ``TypeError``.
+    """
     if isinstance(o, np.generic):
-        return o.item()
+        v = o.item()
+        return None if finite and isinstance(v, float) and not math.isfinite(v) else v
     if isinstance(o, np.ndarray):
         return o.tolist()
     if isinstance(o, Path):

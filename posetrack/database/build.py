@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Iterable
 from dataclasses import dataclass, field
@@ -10,22 +11,65 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from posetrack.body.ik import IKParams
 from posetrack.body.mesh import build_mesh
 from posetrack.body.mirror import mirror_theta
-from posetrack.body.skeleton import END_EFFECTORS, default_skeleton, forward_kinematics
+from posetrack.body.skeleton import END_EFFECTORS, BodyShape, default_skeleton, forward_kinematics
 from posetrack.body.skinning import skin
 from posetrack.body.vertex_sets import end_effector_vertices
-from posetrack.config import Config, to_dict
 from posetrack.database.normalize import normalize_theta
 from posetrack.database.sampling import farthest_point_sampling
 from posetrack.database.store import PoseDatabase
+from posetrack.errors import ConfigError
 from posetrack.mocap.load import find_motion_files, load_motion
 from posetrack.progress import Progress, report
 from posetrack.provenance import make_provenance
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["BuildStats", "build_database", "poses_from_motions"]
+__all__ = [
+    "BuildStats",
+    "DatabaseParams",
+    "InputPoses",
+    "build_database",
+    "database_from_poses",
+    "poses_from_motions",
+]
+
+
+@dataclass(frozen=True)
+class DatabaseParams:
+    """Parameters of the pose database (paper §2, "Pose database").
+
+    Attributes
+    ----------
+    threshold_m : float
+        Greedy sampling stops when the largest distance of an input pose to the selected
+        set falls below this (mean joint distance, metres; the paper's 1.8 cm).
+    start_index : int
+        Index (in input order) of the pose the greedy selection starts from.
+    frame_step : int
+        Use every ``frame_step``-th frame of each input motion (1 = all frames).
+    mirror : bool
+        Add the left–right mirrored pose of every input pose to the input set before the
+        greedy selection (:mod:`posetrack.body.mirror`; a step beyond the paper, on by
+        default; ``False`` is the paper's database).
+    """
+
+    threshold_m: float = 0.018
+    start_index: int = 0
+    frame_step: int = 1
+    mirror: bool = True
+
+    def __post_init__(self) -> None:
+        if not self.threshold_m > 0:
+            raise ConfigError(f"database.threshold_m must be > 0, got {self.threshold_m}")
+        if self.frame_step < 1:
+            raise ConfigError(f"database.frame_step must be >= 1, got {self.frame_step}")
+        if self.start_index < 0:
+            raise ConfigError(f"database.start_index must be >= 0, got {self.start_index}")
+        if not isinstance(self.mirror, bool):
+            raise ConfigError(f"database.mirror must be true or false, got {self.mirror!r}")
 
 
 @dataclass
@@ -80,13 +124,15 @@ class InputPoses:
 
 def poses_from_motions(
     paths: Iterable[str | Path],
-    config: Config,
     *,
+    params: DatabaseParams | None = None,
+    shape: BodyShape | None = None,
+    ik: IKParams | None = None,
     progress: Progress | None = None,
 ) -> InputPoses:
     """Read motions, fit θ, normalise, and pose the model (the database's input set).
 
-    With ``config.database.mirror`` the left–right mirrored pose of every pose read
+    With ``params.mirror`` the left–right mirrored pose of every pose read
     (:func:`posetrack.body.mirror.mirror_theta`, exact on θ) follows the poses read.
     Mirroring commutes with the normalisation (it negates the root's x and yaw, which
     the normalisation sets to zero); the mirrored θ are normalised like the others.
@@ -95,24 +141,29 @@ def poses_from_motions(
     ----------
     paths : iterable of paths
         Motion files or folders (searched recursively for ``.amc`` and ``.bvh``).
-    config : Config
-        ``config.model`` is the body model, ``config.ik`` the θ fit,
-        ``config.database.frame_step`` the frame subsampling, ``config.database.mirror``
-        whether to add mirrored poses.
+    params : DatabaseParams, optional
+        ``frame_step`` is the frame subsampling, ``mirror`` whether to add mirrored
+        poses (default: ``DatabaseParams()``).
+    shape : BodyShape, optional
+        The body model (default: ``BodyShape()``, the default skeleton).
+    ik : IKParams, optional
+        The θ fit of each frame (default: ``IKParams()``).
     progress : Progress, optional
         Reports stage ``"reading"`` per file.
     """
+    params = params if params is not None else DatabaseParams()
+    ik = ik if ik is not None else IKParams()
     files = find_motion_files(paths)
-    model = default_skeleton(config.model)
+    model = default_skeleton(shape if shape is not None else BodyShape())
     thetas: list[FloatArray] = []
     src_file: list[str] = []
     src_frame: list[NDArray[np.int64]] = []
     inputs: list[Path] = []
     worst = 0.0
-    step = config.database.frame_step
+    step = params.frame_step
     for i, f in enumerate(files):
         report(progress, "reading", i, len(files))
-        m = load_motion(f, ik=config.ik)
+        m = load_motion(f, ik=ik)
         th = m.theta[::step]
         thetas.append(th)
         src_file.extend([str(f)] * th.shape[0])
@@ -126,7 +177,7 @@ def poses_from_motions(
     files_arr = np.array(src_file, dtype=np.str_)
     frames_arr = np.concatenate(src_frame)
     n_read = read.shape[0]
-    if config.database.mirror:
+    if params.mirror:
         read = np.concatenate([read, mirror_theta(read)], axis=0)
         files_arr = np.concatenate([files_arr, files_arr])
         frames_arr = np.concatenate([frames_arr, frames_arr])
@@ -147,26 +198,33 @@ def poses_from_motions(
 
 def build_database(
     paths: Iterable[str | Path],
-    config: Config | None = None,
     *,
+    params: DatabaseParams | None = None,
+    shape: BodyShape | None = None,
+    ik: IKParams | None = None,
     command: str | None = None,
     progress: Progress | None = None,
 ) -> tuple[PoseDatabase, BuildStats]:
     """Build a pose database.
 
     Steps: read every motion and fit θ on the 20-joint chain; add the mirrored poses
-    (``config.database.mirror``); normalise each pose (root at the origin, heading
-    removed); pose the body model by it; select poses greedily
-    until every input pose is within ``config.database.threshold_m`` (mean joint
-    distance) of a selected one; compute the end-effector features E⁵ (tip vertices of
-    the posed mesh) of the selected poses.  The kd-tree is built when the database is
-    first queried.
+    (``params.mirror``); normalise each pose (root at the origin, heading removed); pose
+    the body model by it; select poses greedily until every input pose is within
+    ``params.threshold_m`` (mean joint distance) of a selected one; compute the
+    end-effector features E⁵ (tip vertices of the posed mesh) of the selected poses.
+    The kd-tree is built when the database is first queried.
 
     Parameters
     ----------
     paths : iterable of paths
         Motion files or folders.
-    config : Config, optional
+    params : DatabaseParams, optional
+        The database's parameters (the ``[database]`` table; default
+        ``DatabaseParams()``).
+    shape : BodyShape, optional
+        The body model whose features are stored (``[model]``; default ``BodyShape()``).
+    ik : IKParams, optional
+        The θ fit of each input frame (``[ik]``; default ``IKParams()``).
     command : str, optional
         The command line, recorded in the provenance.
     progress : Progress, optional
@@ -177,10 +235,49 @@ def build_database(
     db : PoseDatabase
     stats : BuildStats
     """
-    cfg = config if config is not None else Config()
-    stats = BuildStats()
+    params = params if params is not None else DatabaseParams()
+    shape = shape if shape is not None else BodyShape()
+    ik = ik if ik is not None else IKParams()
     t0 = time.perf_counter()
-    poses = poses_from_motions(paths, cfg, progress=progress)
+    poses = poses_from_motions(paths, params=params, shape=shape, ik=ik, progress=progress)
+    db, stats = database_from_poses(
+        poses, params=params, shape=shape, ik=ik, command=command, progress=progress
+    )
+    rest = sum(stats.seconds.values())
+    stats.seconds = {"read_fit": time.perf_counter() - t0 - rest, **stats.seconds}
+    return db, stats
+
+
+def database_from_poses(
+    poses: InputPoses,
+    *,
+    params: DatabaseParams | None = None,
+    shape: BodyShape | None = None,
+    ik: IKParams | None = None,
+    command: str | None = None,
+    progress: Progress | None = None,
+) -> tuple[PoseDatabase, BuildStats]:
+    """The second half of :func:`build_database`: sampling and features of read poses.
+
+    Parameters
+    ----------
+    poses : InputPoses
+        From :func:`poses_from_motions` with the same ``params``, ``shape`` and ``ik``
+        (so that a caller that needs the input poses reads the files once).
+    params, shape, ik, command, progress
+        As in :func:`build_database` (``ik`` is only recorded in the provenance).
+
+    Returns
+    -------
+    db : PoseDatabase
+    stats : BuildStats
+        Its ``seconds`` has ``sampling`` and ``features`` (``read_fit`` is added by
+        :func:`build_database`).
+    """
+    params = params if params is not None else DatabaseParams()
+    shape = shape if shape is not None else BodyShape()
+    ik = ik if ik is not None else IKParams()
+    stats = BuildStats()
     t1 = time.perf_counter()
     n = poses.theta.shape[0]
 
@@ -189,12 +286,12 @@ def build_database(
 
     sel, sel_dist, min_dist = farthest_point_sampling(
         poses.joints_m,
-        cfg.database.threshold_m,
-        start=min(cfg.database.start_index, n - 1),
+        params.threshold_m,
+        start=min(params.start_index, n - 1),
         progress=on_sampling,
     )
     t2 = time.perf_counter()
-    model = default_skeleton(cfg.model)
+    model = default_skeleton(shape)
     mesh = build_mesh(model)
     ee = np.asarray(end_effector_vertices(mesh), dtype=np.int64)
     theta_sel = poses.theta[sel]
@@ -204,9 +301,9 @@ def build_database(
     prov = make_provenance(
         command=command,
         config={
-            "model": to_dict(cfg.model),
-            "ik": to_dict(cfg.ik),
-            "database": to_dict(cfg.database),
+            "model": dataclasses.asdict(shape),
+            "ik": dataclasses.asdict(ik),
+            "database": dataclasses.asdict(params),
         },
         inputs=poses.input_files,
     )
@@ -218,13 +315,13 @@ def build_database(
         source_frame=poses.source_frame[sel],
         mirrored=poses.mirrored[sel],
         select_dist_m=sel_dist,
-        threshold_m=float(cfg.database.threshold_m),
+        threshold_m=float(params.threshold_m),
         model_bone_lengths_m=model.bone_lengths_m.copy(),
-        body_shape=cfg.model,
+        body_shape=shape,
         end_effector_vertices=ee,
         n_input_poses=n,
         coverage_m=float(min_dist.max()),
-        mirror=bool(cfg.database.mirror),
+        mirror=bool(params.mirror),
         n_input_mirrored=poses.n_mirrored,
         provenance=prov,
     )
@@ -234,5 +331,5 @@ def build_database(
     stats.n_selected = int(sel.size)
     stats.n_selected_mirrored = db.n_mirrored
     stats.max_fit_error_m = poses.max_fit_error_m
-    stats.seconds = {"read_fit": t1 - t0, "sampling": t2 - t1, "features": t3 - t2}
+    stats.seconds = {"sampling": t2 - t1, "features": t3 - t2}
     return db, stats

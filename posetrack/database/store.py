@@ -6,7 +6,6 @@ The file layout is documented in ``datasets/FORMAT.md`` ("Pose database").
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,12 +26,25 @@ from posetrack.body.skeleton import (
 )
 from posetrack.errors import DatabaseError
 from posetrack.io.atomic import atomic_path
-from posetrack.io.files import not_a_file
-from posetrack.io.sequence import body_mesh_vertex_count, one_line, open_failure
+from posetrack.io.schema import (
+    CheckedFile,
+    Dim,
+    Fail,
+    Layout,
+    attribute,
+    damaged_as,
+    dataset,
+    file_error,
+    first_bad_value,
+    open_h5,
+    validate,
+)
+from posetrack.io.sequence import body_mesh_vertex_count, body_shape_from_json
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "DATABASE_LAYOUT",
     "MAX_ABS_VALUE",
     "MAX_BONE_M",
     "SCHEMA_VERSION",
@@ -200,209 +212,118 @@ MAX_ABS_VALUE = 1e3
 #: Longest bone of the stored body model, metres.
 MAX_BONE_M = 10.0
 
-_FLOAT64 = ("f", 8)
-_INT64 = ("i", 8)
+_N_EE = len(END_EFFECTORS)
+#: The database file, as data (``datasets/FORMAT.md``, "Pose database").
+DATABASE_LAYOUT = Layout(
+    kind=KIND,
+    title="posetrack pose database",
+    schema_version=SCHEMA_VERSION,
+    dims=(Dim("S", "poses"),),
+    fields=(
+        attribute("kind", "str"),
+        attribute("schema_version", "int"),
+        attribute("threshold_m", "float", unit="m"),
+        attribute("joint_names", "JSON list"),
+        attribute("end_effectors", "JSON list", required=False),
+        attribute("dof_names", "JSON list", required=False),
+        attribute("n_input_poses", "int"),
+        attribute("coverage_m", "float", unit="m"),
+        # added within schema 1: files written before mirroring have no mirrored poses
+        attribute("mirror", "bool", required=False, default=False),
+        attribute("n_input_mirrored", "int", required=False, default=0),
+        attribute("n_mirrored", "int", read=False),
+        attribute("body_shape", "JSON object"),
+        attribute("frame", "str", read=False),
+        attribute("provenance", "JSON object"),
+        # joints fixes S
+        dataset("joints", ("S", N_JOINTS, 3), "float64", unit="m"),
+        dataset("features", ("S", 3 * _N_EE), "float64", unit="m"),
+        dataset("theta", ("S", N_DOF), "float64", unit="m, rad"),
+        dataset("source_file", ("S",), "str"),
+        dataset("source_frame", ("S",), "int64"),
+        dataset("mirrored", ("S",), "uint8", required=False, accept=("uint8", "bool", "int64")),
+        dataset("select_dist", ("S",), "float64", unit="m"),
+        dataset("model_bone_lengths", (N_JOINTS,), "float64", unit="m"),
+        dataset("end_effector_vertices", (_N_EE,), "int64"),
+    ),
+)
 
 
-class _Reader:
-    """Typed access to a database file's attributes and datasets, each failure one line."""
-
-    def __init__(self, h5: h5py.File, path: Path) -> None:
-        self.h5 = h5
-        self.path = path
-
-    def fail(self, message: str) -> DatabaseError:
-        return DatabaseError(self.path, message)
-
-    def attr(self, name: str) -> Any:
-        if name not in self.h5.attrs:
-            raise self.fail(f"missing attribute '{name}'")
-        value = self.h5.attrs[name]
-        if isinstance(value, np.ndarray) and value.shape == ():
-            value = value[()]
-        if isinstance(value, bytes):
-            value = value.decode("utf-8")
-        return value
-
-    def text(self, name: str) -> str:
-        value = self.attr(name)
-        if not isinstance(value, str):
-            raise self.fail(f"attribute '{name}' is not a string")
-        return value
-
-    def number(self, name: str, default: float | None = None) -> float:
-        if default is not None and name not in self.h5.attrs:
-            return default
-        value = self.attr(name)
-        if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
-            raise self.fail(f"attribute '{name}' is not a number")
-        out = float(value)
-        if not math.isfinite(out):
-            raise self.fail(f"attribute '{name}' is not finite")
-        return out
-
-    def integer(self, name: str, default: int | None = None) -> int:
-        value = self.number(name, None if default is None else float(default))
-        if value != int(value):
-            raise self.fail(f"attribute '{name}' is not an integer")
-        return int(value)
-
-    def flag(self, name: str, default: bool) -> bool:
-        if name not in self.h5.attrs:
-            return default
-        value = self.attr(name)
-        if isinstance(value, bool | np.bool_) or (
-            isinstance(value, int | np.integer) and value in (0, 1)
-        ):
-            return bool(value)
-        raise self.fail(f"attribute '{name}' is not a boolean")
-
-    def json(self, name: str) -> Any:
-        text = self.text(name)
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise self.fail(f"attribute '{name}' is not valid JSON ({exc.msg})") from exc
-        except RecursionError as exc:
-            raise self.fail(f"attribute '{name}' is not valid JSON (nested too deeply)") from exc
-
-    def dataset(
-        self, name: str, shape: tuple[int | None, ...], kinds: tuple[tuple[str, int], ...]
-    ) -> NDArray[Any]:
-        """The values of a dataset of the given shape (None: any) and dtype (kind, size)."""
-        if name not in self.h5:
-            raise self.fail(f"missing dataset '{name}'")
-        ds = self.h5[name]
-        if not isinstance(ds, h5py.Dataset):
-            raise self.fail(f"'{name}' is not a dataset")
-        if len(ds.shape) != len(shape) or any(
-            want is not None and got != want for got, want in zip(ds.shape, shape, strict=True)
-        ):
-            want_s = "(" + ", ".join("S" if w is None else str(w) for w in shape) + ")"
-            raise self.fail(f"dataset '{name}' has shape {ds.shape}, expected {want_s}")
-        if kinds == (("str", 0),):
-            if h5py.check_string_dtype(ds.dtype) is None:
-                raise self.fail(f"dataset '{name}' has dtype {ds.dtype}, expected UTF-8 strings")
-            return np.asarray(ds.asstr()[()], dtype=object)
-        if (ds.dtype.kind, ds.dtype.itemsize) not in kinds:
-            want = " or ".join(f"{np.dtype(f'{k}{n}')}" for k, n in kinds)
-            raise self.fail(f"dataset '{name}' has dtype {ds.dtype}, expected {want}")
-        data: NDArray[Any] = ds[()]
-        return data
-
-
-def _bounded(r: _Reader, name: str, arr: FloatArray, what: str) -> None:
-    bad = ~np.isfinite(arr)
-    if bad.any():
-        row = int(np.argwhere(bad)[0][0])
-        raise r.fail(f"dataset '{name}' has a non-finite value in pose {row}")
-    big = np.abs(arr) > MAX_ABS_VALUE
-    if big.any():
-        row = int(np.argwhere(big)[0][0])
-        raise r.fail(f"dataset '{name}' has a value beyond {MAX_ABS_VALUE:g} {what} in pose {row}")
-
-
-def _list_attr(r: _Reader, name: str, want: list[str], what: str, *, required: bool) -> None:
-    if not required and name not in r.h5.attrs:
+def _bounded(fail: Fail, name: str, arr: FloatArray, what: str) -> None:
+    bad = first_bad_value(arr, max_abs=MAX_ABS_VALUE)
+    if bad is None:
         return
-    if r.json(name) != want:
-        raise r.fail(f"{name} differ from this posetrack's {what}")
+    if bad.what == "non-finite":
+        raise fail(f"dataset '{name}' has a non-finite value in pose {bad.index[0]}")
+    raise fail(
+        f"dataset '{name}' has a value beyond {MAX_ABS_VALUE:g} {what} in pose {bad.index[0]}"
+    )
 
 
-def _read(r: _Reader) -> PoseDatabase:
-    h5 = r.h5
-    kind = h5.attrs.get("kind")
-    if isinstance(kind, bytes):
-        kind = kind.decode("utf-8", "replace")
-    if kind != KIND:
-        what = "missing" if kind is None else f"is {kind!r}"[:60]
-        raise r.fail(f"not a posetrack pose database (attribute 'kind' {what})")
-    ver = r.integer("schema_version")
-    if ver != SCHEMA_VERSION:
-        raise r.fail(
-            f"schema_version {ver} is not supported (this posetrack reads {SCHEMA_VERSION})"
-        )
-    _list_attr(r, "joint_names", list(JOINT_NAMES), "20-joint model", required=True)
-    _list_attr(r, "end_effectors", list(END_EFFECTORS), "end effectors", required=False)
-    _list_attr(r, "dof_names", list(dof_names()), "pose vector", required=False)
-
-    joints = r.dataset("joints", (None, N_JOINTS, 3), (_FLOAT64,))
-    s = joints.shape[0]
-    if s == 0:
-        raise r.fail("database holds no poses")
-    features = r.dataset("features", (s, 3 * len(END_EFFECTORS)), (_FLOAT64,))
-    theta = r.dataset("theta", (s, N_DOF), (_FLOAT64,))
-    src = r.dataset("source_file", (s,), (("str", 0),))
-    frames = r.dataset("source_frame", (s,), (_INT64,))
-    # added within schema 1: files written before mirroring have no mirrored poses
-    if "mirrored" in h5:
-        flags = r.dataset("mirrored", (s,), (("u", 1), ("b", 1), ("i", 8)))
-        if not np.isin(flags, (0, 1)).all():
-            raise r.fail("dataset 'mirrored' holds a value other than 0 and 1")
-        mirrored = flags.astype(np.bool_)
-    else:
-        mirrored = np.zeros(s, dtype=np.bool_)
-    sel = r.dataset("select_dist", (s,), (_FLOAT64,))
-    bones = r.dataset("model_bone_lengths", (N_JOINTS,), (_FLOAT64,))
-    ee = r.dataset("end_effector_vertices", (len(END_EFFECTORS),), (_INT64,))
-    for name, arr, what in (
-        ("joints", joints, "m"),
-        ("features", features, "m"),
-        ("theta", theta, "(rad or m)"),
+def _check_names(chk: CheckedFile, fail: Fail) -> None:
+    """The joint, end-effector and θ names (when present) are this posetrack's."""
+    for name, want, what in (
+        ("joint_names", list(JOINT_NAMES), "20-joint model"),
+        ("end_effectors", list(END_EFFECTORS), "end effectors"),
+        ("dof_names", list(dof_names()), "pose vector"),
     ):
-        _bounded(r, name, arr, what)
+        if chk.has(name) and chk.json(name) != want:
+            raise fail(f"{name} differ from this posetrack's {what}")
+
+
+def _check_arrays(chk: CheckedFile, fail: Fail) -> None:
+    """Poses finite and bounded, distances not NaN, bones positive, vertices of the mesh."""
+    for name, what in (("joints", "m"), ("features", "m"), ("theta", "(rad or m)")):
+        _bounded(fail, name, chk.array(name), what)
+    sel, bones, ee = (chk.array(x) for x in ("select_dist", "model_bone_lengths",
+                                             "end_effector_vertices"))  # fmt: skip
     if np.isnan(sel).any() or (sel < 0).any():
-        raise r.fail("dataset 'select_dist' has a NaN or negative value")
+        raise fail("dataset 'select_dist' has a NaN or negative value")
     if not (np.isfinite(bones[1:]).all() and (bones[1:] > 0).all()):
-        raise r.fail("dataset 'model_bone_lengths' has a bone that is not finite and positive")
+        raise fail("dataset 'model_bone_lengths' has a bone that is not finite and positive")
     if (bones[1:] > MAX_BONE_M).any():
-        raise r.fail(f"dataset 'model_bone_lengths' has a bone longer than {MAX_BONE_M:g} m")
+        raise fail(f"dataset 'model_bone_lengths' has a bone longer than {MAX_BONE_M:g} m")
     n_vertices = body_mesh_vertex_count()
     if (ee < 0).any() or (ee >= n_vertices).any():
-        raise r.fail(
+        raise fail(
             f"dataset 'end_effector_vertices' is outside the body mesh (0 to {n_vertices - 1})"
         )
 
-    threshold = r.number("threshold_m")
+
+def _read(chk: CheckedFile, fail: Fail) -> PoseDatabase:
+    _check_names(chk, fail)
+    _check_arrays(chk, fail)
+    s = chk.dims["S"]
+    flags = chk.get_array("mirrored")
+    if flags is not None and not np.isin(flags, (0, 1)).all():
+        raise fail("dataset 'mirrored' holds a value other than 0 and 1")
+    threshold, coverage = chk.number("threshold_m"), chk.number("coverage_m")
     if not threshold > 0:
-        raise r.fail(f"attribute 'threshold_m' must be > 0, got {threshold:g}")
-    coverage = r.number("coverage_m")
+        raise fail(f"attribute 'threshold_m' must be > 0, got {threshold:g}")
     if coverage < 0:
-        raise r.fail(f"attribute 'coverage_m' must be >= 0, got {coverage:g}")
-    n_input = r.integer("n_input_poses")
+        raise fail(f"attribute 'coverage_m' must be >= 0, got {coverage:g}")
+    n_input, n_input_mirrored = chk.integer("n_input_poses"), chk.integer("n_input_mirrored")
     if n_input < s:
-        raise r.fail(f"attribute 'n_input_poses' is {n_input}, fewer than the {s} poses held")
-    mirror = r.flag("mirror", False)
-    n_input_mirrored = r.integer("n_input_mirrored", 0)
+        raise fail(f"attribute 'n_input_poses' is {n_input}, fewer than the {s} poses held")
     if not 0 <= n_input_mirrored <= n_input:
-        raise r.fail(f"attribute 'n_input_mirrored' ({n_input_mirrored}) is outside 0..{n_input}")
-    shape_doc = r.json("body_shape")
-    if not isinstance(shape_doc, dict):
-        raise r.fail("attribute 'body_shape' is not a JSON object")
-    try:
-        shape = BodyShape(**shape_doc)
-    except (TypeError, ValueError) as exc:
-        raise r.fail(f"attribute 'body_shape' is not a body shape ({one_line(exc)})") from exc
-    provenance = r.json("provenance")
-    if not isinstance(provenance, dict):
-        raise r.fail("attribute 'provenance' is not a JSON object")
+        raise fail(f"attribute 'n_input_mirrored' ({n_input_mirrored}) is outside 0..{n_input}")
     return PoseDatabase(
-        joints_m=joints.astype(np.float64),
-        features_m=features.astype(np.float64),
-        theta=theta.astype(np.float64),
-        source_file=np.array([str(x) for x in src], dtype=np.str_),
-        source_frame=frames.astype(np.int64),
-        select_dist_m=sel.astype(np.float64),
+        joints_m=chk.array("joints").astype(np.float64),
+        features_m=chk.array("features").astype(np.float64),
+        theta=chk.array("theta").astype(np.float64),
+        source_file=np.array([str(x) for x in chk.array("source_file")], dtype=np.str_),
+        source_frame=chk.array("source_frame").astype(np.int64),
+        select_dist_m=chk.array("select_dist").astype(np.float64),
         threshold_m=threshold,
-        model_bone_lengths_m=bones.astype(np.float64),
-        body_shape=shape,
-        end_effector_vertices=ee.astype(np.int64),
+        model_bone_lengths_m=chk.array("model_bone_lengths").astype(np.float64),
+        body_shape=body_shape_from_json(chk.json_object("body_shape"), fail),
+        end_effector_vertices=chk.array("end_effector_vertices").astype(np.int64),
         n_input_poses=n_input,
         coverage_m=coverage,
-        mirror=mirror,
+        mirror=chk.flag("mirror"),
         n_input_mirrored=n_input_mirrored,
-        mirrored=mirrored,
-        provenance=provenance,
+        mirrored=np.zeros(s, np.bool_) if flags is None else flags.astype(np.bool_),
+        provenance=chk.json_object("provenance"),
     )
 
 
@@ -418,19 +339,6 @@ def read_database(path: str | Path) -> PoseDatabase:
         checks); the message is one line naming the file and what is wrong.
     """
     p = Path(path)
-    problem = not_a_file(p, "database file")
-    if problem:
-        raise DatabaseError(p, problem)
-    try:
-        h5 = h5py.File(p, "r")
-    except OSError as exc:
-        raise DatabaseError(p, open_failure(exc)) from exc
-    with h5:
-        try:
-            return _read(_Reader(h5, p))
-        except DatabaseError:
-            raise
-        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
-            # h5py's errors on a damaged file (a chunk that does not decompress, a
-            # corrupt object header, an undecodable string)
-            raise DatabaseError(p, f"damaged file ({one_line(exc)})") from exc
+    fail = file_error(DatabaseError, p)
+    with open_h5(p, "database file", DatabaseError) as h5, damaged_as(DatabaseError, p):
+        return _read(validate(h5, DATABASE_LAYOUT, fail), fail)

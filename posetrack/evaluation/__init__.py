@@ -1,8 +1,15 @@
-"""Evaluation of tracking results (paper §4): metric plug-ins, report tables, plots.
+"""Evaluation of tracking results (paper §4): metric plug-ins, the report, plots.
 
 * :mod:`posetrack.evaluation.metrics`: the metric plug-ins (eq. 7 marker error, joint
-  error, feature accuracy, vote share, Table 1 timing) and their array kernels.
-* :mod:`posetrack.evaluation.report`: results paired with sequences, the report files,
-  and the Fig. 3 extrema benchmark.
+  error, feature accuracy, vote share, frames tracked, Table 1 timing), the typed values
+  they return and their array kernels.
+* :mod:`posetrack.evaluation.report`: results paired with sequences and scored
+  (:func:`~posetrack.evaluation.report.evaluate`), the report files written.
+* :mod:`posetrack.evaluation.schema`: the report as a typed object, and ``report.json``
+  (its one writer and its one reader).
+* :mod:`posetrack.evaluation.tables`: the CSV tables and ``report.md``.
+* :mod:`posetrack.evaluation.compare`: two reports compared (the CI gate).
 * :mod:`posetrack.evaluation.plots`: the figures, as PNG bytes.
+
+The data of Fig. 3 are measured by :func:`posetrack.tracking.extrema_bench.bench_extrema`.
 """

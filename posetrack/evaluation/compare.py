@@ -1,13 +1,15 @@
 """Compare two evaluation reports (``report.json`` of ``posetrack evaluate``).
 
-A report is a JSON object with ``kind`` = ``posetrack-evaluation`` and a
-``schema_version`` this module reads (:data:`SUPPORTED_SCHEMA_VERSIONS`); it holds at
-least ``overall.mean_error_mm`` and ``sequences.<name>.mean_error_mm``; optionally
-``overall.feature_accuracy`` (a share in [0, 1]), the tracked frames
+A report is read by :func:`posetrack.evaluation.schema.read_report` into a
+:class:`~posetrack.evaluation.schema.ReportHeadline`: a JSON object with ``kind`` =
+``posetrack-evaluation`` and a ``schema_version`` of :data:`SUPPORTED_SCHEMA_VERSIONS`;
+it holds at least ``overall.mean_error_mm`` and ``sequences.<name>.mean_error_mm``;
+optionally ``overall.feature_accuracy`` (a share in [0, 1]), the tracked frames
 (``overall.tracked_share``, or ``overall.n_tracked`` and ``overall.n_frames``),
 ``complete`` and ``missing`` (incomplete inputs), and ``config`` (the resolved tracker
 configuration).  Any other key is ignored.  A report folder stands for its
-``report.json``.
+``report.json``; a report in memory (:class:`~posetrack.evaluation.schema.EvaluationReport`)
+is compared as the file it writes.
 
 Regression rule
 ---------------
@@ -32,71 +34,32 @@ inputs were incomplete, are warnings too.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from posetrack.errors import InputFileError
-from posetrack.io.files import not_a_file
+from posetrack.errors import ReportError
+from posetrack.evaluation.schema import (
+    SUPPORTED_SCHEMA_VERSIONS,
+    EvaluationReport,
+    ReportHeadline,
+    headline,
+    read_report,
+    report_json,
+)
 
 __all__ = [
     "SUPPORTED_SCHEMA_VERSIONS",
     "Comparison",
-    "EvalReport",
     "MetricDelta",
     "ReportError",
+    "ReportHeadline",
     "compare_reports",
     "config_differences",
     "read_report",
 ]
-
-
-#: ``kind`` of an evaluation report.
-REPORT_KIND = "posetrack-evaluation"
-#: The ``schema_version`` values :func:`read_report` accepts.
-SUPPORTED_SCHEMA_VERSIONS = (1, 2)
-
-
-class ReportError(InputFileError):
-    """An evaluation report is unreadable or lacks a required key."""
-
-
-@dataclass(frozen=True)
-class EvalReport:
-    """The parts of an evaluation report that a comparison uses.
-
-    Attributes
-    ----------
-    path : str
-        The file it was read from.
-    overall_mean_error_mm : float
-        Mean error over all sequences, millimetres.
-    sequences_mean_error_mm : dict of str -> float or None
-        Mean error of each sequence, millimetres; ``None`` where the report has ``null``
-        (no ground truth to measure against).
-    feature_accuracy : float or None
-        Share of correct features in [0, 1], when the report gives it.
-    config : dict or None
-        The resolved tracker configuration, when the report gives it.
-    tracked_share : float or None
-        Share of frames tracked in [0, 1], when the report gives it.
-    sequences_untracked : frozenset of str
-        Sequences whose mean error is ``null`` because none of their frames was tracked.
-    missing : tuple of str
-        The report's incomplete inputs (``"sequence: reason"``); empty when complete.
-    """
-
-    path: str
-    overall_mean_error_mm: float
-    sequences_mean_error_mm: dict[str, float | None]
-    feature_accuracy: float | None = None
-    config: dict[str, Any] | None = None
-    tracked_share: float | None = None
-    sequences_untracked: frozenset[str] = frozenset()
-    missing: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -264,139 +227,8 @@ def _row(d: MetricDelta, unit: str) -> tuple[str, str, str, str, str]:
     return (name, _fmt(d.baseline, unit), _fmt(d.new, unit), delta, status)
 
 
-def _number(path: Path, value: Any, key: str) -> float:
-    ok = isinstance(value, int | float) and not isinstance(value, bool)
-    try:
-        ok = ok and math.isfinite(value)
-    except OverflowError:
-        ok = False
-    if not ok:
-        shown = repr(value)
-        shown = shown if len(shown) <= 40 else shown[:37] + "..."
-        raise ReportError(path, f"'{key}' must be a finite number, got {shown}")
-    return float(value)
-
-
-def _count(value: Any) -> int | None:
-    """A non-negative integer count, else None."""
-    if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
-        return value
-    return None
-
-
-def _tracked_share(path: Path, overall: Mapping[str, Any]) -> float | None:
-    if overall.get("tracked_share") is not None:
-        share = _number(path, overall["tracked_share"], "overall.tracked_share")
-        if not 0.0 <= share <= 1.0:
-            raise ReportError(path, f"'overall.tracked_share' must be in [0, 1], got {share}")
-        return share
-    n, f = _count(overall.get("n_tracked")), _count(overall.get("n_frames"))
-    if n is not None and f and n <= f:
-        return n / f
-    return None
-
-
-def read_report(path: str | Path) -> EvalReport:
-    """Read an evaluation report.
-
-    Parameters
-    ----------
-    path : str or Path
-        A ``report.json`` of ``posetrack evaluate``, or the report folder that holds it.
-
-    Returns
-    -------
-    EvalReport
-
-    Raises
-    ------
-    ReportError
-        One line naming the file: missing, not JSON, not a posetrack evaluation report
-        (``kind``), a ``schema_version`` not in :data:`SUPPORTED_SCHEMA_VERSIONS`, or a
-        required key absent or not a number.  Extra keys are ignored.
-    """
-    p = Path(path)
-    if p.is_dir():
-        p = p / "report.json"
-        if not p.is_file():
-            raise ReportError(p, "no such report file (the folder holds no report.json)")
-    problem = not_a_file(p, "report file")
-    if problem:
-        raise ReportError(p, problem)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ReportError(p, "no such report file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ReportError(p, f"cannot read the report ({' '.join(str(exc).split())})") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ReportError(p, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
-    except (ValueError, RecursionError) as exc:
-        raise ReportError(p, f"not valid JSON ({' '.join(str(exc).split())})") from None
-    if not isinstance(data, dict):
-        raise ReportError(p, "the report is not a JSON object")
-    kind = data.get("kind")
-    if kind != REPORT_KIND:
-        shown = repr(kind) if len(repr(kind)) <= 40 else repr(kind)[:37] + "..."
-        raise ReportError(p, f"not a posetrack evaluation report ('kind' is {shown})")
-    ver = data.get("schema_version")
-    if ver is None:
-        raise ReportError(p, "missing required key 'schema_version'")
-    if isinstance(ver, bool) or ver not in SUPPORTED_SCHEMA_VERSIONS:
-        shown = repr(ver) if len(repr(ver)) <= 40 else repr(ver)[:37] + "..."
-        versions = ", ".join(map(str, SUPPORTED_SCHEMA_VERSIONS))
-        raise ReportError(
-            p, f"schema_version {shown} not supported (this posetrack reads {versions})"
-        )
-    overall = data.get("overall")
-    if not isinstance(overall, dict) or "mean_error_mm" not in overall:
-        raise ReportError(p, "missing required key 'overall.mean_error_mm'")
-    mean = _number(p, overall["mean_error_mm"], "overall.mean_error_mm")
-    seqs = data.get("sequences")
-    if not isinstance(seqs, dict):
-        raise ReportError(p, "missing required key 'sequences' (an object of sequences)")
-    per_seq: dict[str, float | None] = {}
-    untracked: set[str] = set()
-    for name, entry in seqs.items():
-        key = f"sequences.{name}.mean_error_mm"
-        if not isinstance(entry, dict) or "mean_error_mm" not in entry:
-            raise ReportError(p, f"missing required key '{key}'")
-        value = entry["mean_error_mm"]
-        per_seq[str(name)] = None if value is None else _number(p, value, key)
-        if value is None and _count(entry.get("n_tracked")) == 0 and _count(entry.get("n_frames")):
-            untracked.add(str(name))
-    acc: float | None = None
-    if overall.get("feature_accuracy") is not None:
-        acc = _number(p, overall["feature_accuracy"], "overall.feature_accuracy")
-        if not 0.0 <= acc <= 1.0:
-            raise ReportError(p, f"'overall.feature_accuracy' must be in [0, 1], got {acc}")
-    cfg = data.get("config")
-    if cfg is not None and not isinstance(cfg, dict):
-        raise ReportError(p, "'config' must be a JSON object")
-    missing: list[str] = []
-    miss = data.get("missing")
-    if miss is not None:
-        if not isinstance(miss, list) or not all(isinstance(m, dict) for m in miss):
-            raise ReportError(p, "'missing' must be a list of objects")
-        missing = [f"{m.get('sequence')}: {m.get('reason')}" for m in miss]
-    if data.get("complete") is False and not missing:
-        missing = ["(not listed)"]
-    return EvalReport(
-        str(p),
-        mean,
-        per_seq,
-        acc,
-        cfg,
-        tracked_share=_tracked_share(p, overall),
-        sequences_untracked=frozenset(untracked),
-        missing=tuple(missing),
-    )
-
-
-def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
+def _flatten(d: Mapping[str, object], prefix: str = "") -> dict[str, object]:
+    out: dict[str, object] = {}
     for k, v in d.items():
         key = f"{prefix}{k}"
         if isinstance(v, Mapping):
@@ -432,9 +264,46 @@ def config_differences(
     return tuple(out)
 
 
+def _delta(name: str, va: float | None, vb: float | None, tol: float, worse: int) -> MetricDelta:
+    """``vb - va``, regressed when ``worse * delta`` exceeds ``tol``."""
+    if va is None or vb is None:
+        return MetricDelta(name, va, vb, None, False, "no value")
+    d = vb - va
+    bad = worse * d > tol
+    return MetricDelta(name, va, vb, d, bad, "REGRESSED" if bad else "ok")
+
+
+def _seq_delta(n: str, a: ReportHeadline, b: ReportHeadline, tol: float) -> MetricDelta:
+    """Sequence ``n``'s mean error, in one report only, untracked in ``b``, or compared."""
+    sa, sb = a.sequences_mean_error_mm, b.sequences_mean_error_mm
+    if n not in sa or n not in sb:
+        status = "only in new" if n in sb else "only in baseline"
+        return MetricDelta(n, sa.get(n), sb.get(n), None, False, status)
+    if sa[n] is not None and sb[n] is None and n in b.sequences_untracked:
+        return MetricDelta(n, sa[n], None, None, True, "REGRESSED (no frame tracked)")
+    return _delta(n, sa[n], sb[n], tol, 1)
+
+
+def _share_delta(name: str, va: float | None, vb: float | None, tol: float) -> MetricDelta | None:
+    """A share compared in percent (a drop regresses); ``None`` when neither report has it."""
+    if va is None and vb is None:
+        return None
+    return _delta(
+        name, None if va is None else 100.0 * va, None if vb is None else 100.0 * vb, tol, -1
+    )
+
+
+def _headline(report: ReportHeadline | EvaluationReport | str | Path) -> ReportHeadline:
+    if isinstance(report, ReportHeadline):
+        return report
+    if isinstance(report, EvaluationReport):
+        return headline(report_json(report), "<report in memory>")
+    return read_report(report)
+
+
 def compare_reports(
-    baseline: EvalReport | str | Path,
-    new: EvalReport | str | Path,
+    baseline: ReportHeadline | EvaluationReport | str | Path,
+    new: ReportHeadline | EvaluationReport | str | Path,
     *,
     tolerance_mm: float = 2.0,
     tolerance_pct: float = 10.0,
@@ -444,8 +313,8 @@ def compare_reports(
 
     Parameters
     ----------
-    baseline, new : EvalReport, str or Path
-        Reports, or paths to read them from.
+    baseline, new : ReportHeadline, EvaluationReport, str or Path
+        Reports, or paths to read them from (:func:`~.schema.read_report`).
     tolerance_mm : float
         Largest allowed increase of a mean error, millimetres.
     tolerance_pct : float
@@ -472,59 +341,27 @@ def compare_reports(
     ):
         if not (math.isfinite(tol) and tol >= 0):
             raise ValueError(f"{name} must be a finite number >= 0, got {tol}")
-    a = baseline if isinstance(baseline, EvalReport) else read_report(baseline)
-    b = new if isinstance(new, EvalReport) else read_report(new)
-
-    def delta(name: str, va: float | None, vb: float | None, tol: float, worse: int) -> MetricDelta:
-        if va is None or vb is None:
-            return MetricDelta(name, va, vb, None, False, "no value")
-        d = vb - va
-        bad = worse * d > tol
-        return MetricDelta(name, va, vb, d, bad, "REGRESSED" if bad else "ok")
-
-    sa, sb = a.sequences_mean_error_mm, b.sequences_mean_error_mm
-    names = sorted(set(sa) | set(sb))
-
-    def seq_delta(n: str) -> MetricDelta:
-        if n not in sa or n not in sb:
-            status = "only in new" if n in sb else "only in baseline"
-            return MetricDelta(n, sa.get(n), sb.get(n), None, False, status)
-        if sa[n] is not None and sb[n] is None and n in b.sequences_untracked:
-            return MetricDelta(n, sa[n], None, None, True, "REGRESSED (no frame tracked)")
-        return delta(n, sa[n], sb[n], tolerance_mm, 1)
-
-    seqs = tuple(seq_delta(n) for n in names)
-    overall = delta("overall", a.overall_mean_error_mm, b.overall_mean_error_mm, tolerance_mm, 1)
-    acc: MetricDelta | None = None
-    if a.feature_accuracy is not None or b.feature_accuracy is not None:
-        acc = delta(
-            "feature_accuracy",
-            None if a.feature_accuracy is None else 100.0 * a.feature_accuracy,
-            None if b.feature_accuracy is None else 100.0 * b.feature_accuracy,
-            tolerance_pct,
-            -1,
-        )
-    tracked: MetricDelta | None = None
-    if a.tracked_share is not None or b.tracked_share is not None:
-        tracked = delta(
-            "tracked_share",
-            None if a.tracked_share is None else 100.0 * a.tracked_share,
-            None if b.tracked_share is None else 100.0 * b.tracked_share,
-            tolerance_tracked_pct,
-            -1,
-        )
+    a = _headline(baseline)
+    b = _headline(new)
+    names = sorted(set(a.sequences_mean_error_mm) | set(b.sequences_mean_error_mm))
     return Comparison(
         baseline_path=a.path,
         new_path=b.path,
-        sequences=seqs,
-        overall=overall,
-        feature_accuracy=acc,
-        only_in_baseline=tuple(n for n in names if n not in sb),
-        only_in_new=tuple(n for n in names if n not in sa),
+        sequences=tuple(_seq_delta(n, a, b, tolerance_mm) for n in names),
+        overall=_delta(
+            "overall", a.overall_mean_error_mm, b.overall_mean_error_mm, tolerance_mm, 1
+        ),
+        feature_accuracy=_share_delta(
+            "feature_accuracy", a.feature_accuracy, b.feature_accuracy, tolerance_pct
+        ),
+        only_in_baseline=tuple(n for n in names if n not in b.sequences_mean_error_mm),
+        only_in_new=tuple(n for n in names if n not in a.sequences_mean_error_mm),
         config_differences=config_differences(a.config, b.config),
         tolerance_mm=float(tolerance_mm),
         tolerance_pct=float(tolerance_pct),
-        tracked_share=tracked,
+        tracked_share=_share_delta(
+            "tracked_share", a.tracked_share, b.tracked_share, tolerance_tracked_pct
+        ),
         tolerance_tracked_pct=float(tolerance_tracked_pct),
         new_missing=b.missing,
     )

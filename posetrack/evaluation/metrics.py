@@ -1,11 +1,23 @@
 """Evaluation metrics (paper §4) as small plug-ins, TrackEval style.
 
-Each metric is an object with a ``name``, ``compute(seq, result) -> dict`` for one
-sequence and ``combine(list of per-sequence dicts) -> dict`` for several.  The per-
-sequence dicts hold plain numbers (and short per-frame lists) that go into
-``report.json``; keys starting with ``_`` hold raw arrays that ``combine`` needs (pooled
-errors, timings) and are dropped before the report is written.  All metrics are listed
-in :data:`METRICS`: adding one touches that list only.
+Each metric is a :class:`Metric` subclass that declares
+
+* ``name``: its key under ``metrics`` in ``report.json``;
+* :meth:`~Metric.eval_sequence`: one sequence and its result in, a typed value out;
+* :meth:`~Metric.combine`: the values of several sequences in, one value out;
+* the columns it owns: ``summary_fields`` (its numbers in the flat summary of a
+  sequence, beside ``metrics`` in ``report.json``), ``table_fields`` (its columns of
+  ``per_sequence.csv``, by default the same) and ``headline_fields`` (those of its
+  columns that lead the table).
+
+The values are frozen dataclasses (:class:`MetricValue`): each says what it puts into
+the summary (:meth:`MetricValue.summary`) and into its table row
+(:meth:`MetricValue.cells`); a key it leaves out is ``None`` there (a metric without
+its ground truth returns an :class:`Unavailable`).  Fields marked :data:`INTERNAL`
+hold raw arrays that ``combine`` needs (pooled errors, timings) and are never written;
+:mod:`posetrack.evaluation.schema` writes the others.  Adding a metric is one new class
+and its entry in :data:`METRICS`: the summary, the table and ``report.json`` take it
+from there.
 
 The numeric kernels (:func:`marker_error_stats`, :func:`feature_accuracy`,
 :func:`timing_table`) are pure functions on arrays, tested on hand-made cases.
@@ -27,8 +39,13 @@ Conventions
 
 from __future__ import annotations
 
+import abc
+import dataclasses
+from collections.abc import Iterator, Mapping
 from collections.abc import Sequence as SequenceABC
-from typing import Any, Protocol
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any, ClassVar, Generic, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -38,7 +55,6 @@ from posetrack.body.skeleton import END_EFFECTORS, JOINT_NAMES
 from posetrack.camera import Camera, project
 from posetrack.io.result import STAGES, TrackResult
 from posetrack.io.sequence import Sequence
-from posetrack.tracking.tracker import TrackerParams
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -46,21 +62,44 @@ BoolArray = NDArray[np.bool_]
 __all__ = [
     "END_EFFECTOR_MARKERS",
     "FEATURE_THRESHOLD_M",
+    "INLINE",
+    "INTERNAL",
     "METRICS",
     "WITHIN_THRESHOLD_M",
+    "ErrorStats",
     "FeatureAccuracy",
+    "FeatureAccuracyCombined",
+    "FeatureAccuracySequence",
+    "FeatureMatch",
     "JointError",
+    "JointErrorCombined",
+    "JointErrorSequence",
     "MarkerError",
+    "MarkerErrorCombined",
+    "MarkerErrorSequence",
+    "MarkerErrorUnavailable",
+    "MarkerErrorValue",
     "Metric",
+    "MetricValue",
     "Timing",
+    "TimingCombined",
+    "TimingSequence",
+    "TrackedCombined",
     "TrackedFrames",
+    "TrackedSequence",
+    "Unavailable",
+    "VoteCombined",
+    "VoteSequence",
     "VoteShare",
+    "WorstFrame",
     "end_effector_targets",
     "feature_accuracy",
     "marker_error_stats",
     "no_person_frames",
+    "table_columns",
     "targets_in_image",
     "timing_table",
+    "value_items",
 ]
 
 #: A frame is "within" when all its visible markers are within this distance, metres.
@@ -79,25 +118,344 @@ END_EFFECTOR_MARKERS: tuple[tuple[str, ...], ...] = (
     ("LFHD", "RFHD", "LBHD", "RBHD"),
 )
 
-
-class Metric(Protocol):
-    """A metric plug-in: one sequence in, numbers out; then combined over sequences."""
-
-    name: str
-
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        """Numbers of one sequence (a JSON-able dict; ``_`` keys are internal)."""
-        ...
-
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        """Numbers over several sequences, from their :meth:`compute` dicts."""
-        ...
+#: Field metadata: a raw array that ``combine`` needs, never written to the report.
+INTERNAL: Mapping[str, bool] = MappingProxyType({"internal": True})
+#: Field metadata: a nested value whose fields are written in its place (flat).
+INLINE: Mapping[str, bool] = MappingProxyType({"inline": True})
 
 
 def _f(x: float | np.floating[Any]) -> float | None:
     """A float for JSON: ``None`` for NaN."""
     v = float(x)
     return None if not np.isfinite(v) else v
+
+
+# ---------------------------------------------------------------------------------------
+# values
+
+
+@dataclass(frozen=True)
+class MetricValue:
+    """Base of what a metric returns: a frozen dataclass of plain numbers and lists."""
+
+    def summary(self) -> Mapping[str, object]:
+        """Its numbers in the flat summary of a sequence (its metric's ``summary_fields``)."""
+        return {}
+
+    def cells(self) -> Mapping[str, object]:
+        """Its cells of the per-sequence table (its metric's ``table_fields``)."""
+        return self.summary()
+
+    def as_dict(self) -> dict[str, object]:
+        """The fields as a plain dict, internal ones under ``_`` keys, lists for tuples."""
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in value_items(self, True)}
+
+
+def value_items(value: MetricValue, internal: bool = False) -> Iterator[tuple[str, object]]:
+    """(key, value) of every field as the report writes it.
+
+    :data:`INLINE` fields give their own fields in their place, :data:`INTERNAL` ones
+    are left out (or, with ``internal``, given under ``_`` + their name).
+    """
+    for f in dataclasses.fields(value):
+        v = getattr(value, f.name)
+        if f.metadata.get("inline"):
+            yield from value_items(v, internal)
+        elif not f.metadata.get("internal"):
+            yield f.name, v
+        elif internal:
+            yield f"_{f.name}", v
+
+
+@dataclass(frozen=True, kw_only=True)
+class Unavailable(MetricValue):
+    """A metric without the ground truth it needs: ``{"available": false}``."""
+
+    available: bool = field(default=False, init=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class ErrorStats(MetricValue):
+    """Eq. 7 and the statistics around it, of one sequence or pooled over several.
+
+    Attributes
+    ----------
+    mean_error_mm : float or None
+        Eq. 7: total error over the total visible count, millimetres.
+    std_mm, median_mm, p95_mm : float or None
+        Over the individual visible marker errors (the population eq. 7 averages).
+    frame_std_mm, frame_median_mm, frame_p95_mm : float or None
+        Over the per-frame mean errors.
+    within_share : float or None
+        Share of the frames with a visible marker whose visible markers are all within
+        the threshold.
+    n_visible, n_frames_with_markers, n_within : int
+    sum_mm : float
+        Total visible error, millimetres.
+    """
+
+    mean_error_mm: float | None
+    std_mm: float | None
+    median_mm: float | None
+    p95_mm: float | None
+    frame_std_mm: float | None
+    frame_median_mm: float | None
+    frame_p95_mm: float | None
+    within_share: float | None
+    n_visible: int
+    n_frames_with_markers: int
+    n_within: int
+    sum_mm: float
+
+    def summary(self) -> Mapping[str, object]:
+        return {
+            "mean_error_mm": self.mean_error_mm,
+            "std_mm": self.std_mm,
+            "median_mm": self.median_mm,
+            "p95_mm": self.p95_mm,
+            "frame_std_mm": self.frame_std_mm,
+            "within_10cm_share": self.within_share,
+        }
+
+
+def _error_stats(
+    errors_mm: FloatArray, frame_mm: FloatArray, n_within: int
+) -> tuple[ErrorStats, int | None]:
+    """The statistics of visible errors (flat) and per-frame means (NaN: no marker).
+
+    The one computation of :class:`ErrorStats` and the worst frame, for one sequence
+    (:func:`marker_error_stats`) and pooled over several (:meth:`MarkerError.combine`,
+    which concatenates their errors and per-frame means).
+
+    Returns the statistics and the index of the worst frame (the first of the largest
+    per-frame means; ``None`` when no frame has a marker).
+    """
+    n = int(errors_mm.size)
+    has = np.isfinite(frame_mm)
+    n_fr = int(has.sum())
+    stats = ErrorStats(
+        mean_error_mm=_f(errors_mm.sum() / n) if n else None,
+        std_mm=_f(errors_mm.std()) if n else None,
+        median_mm=_f(np.median(errors_mm)) if n else None,
+        p95_mm=_f(np.percentile(errors_mm, 95)) if n else None,
+        frame_std_mm=_f(np.nanstd(frame_mm)) if n_fr else None,
+        frame_median_mm=_f(np.nanmedian(frame_mm)) if n_fr else None,
+        frame_p95_mm=_f(np.nanpercentile(frame_mm, 95)) if n_fr else None,
+        within_share=n_within / n_fr if n_fr else None,
+        n_visible=n,
+        n_frames_with_markers=n_fr,
+        n_within=n_within,
+        sum_mm=float(errors_mm.sum()),
+    )
+    return stats, int(np.nanargmax(frame_mm)) if n_fr else None
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarkerErrorValue(MetricValue):
+    """The marker error of one sequence or of several (its :class:`ErrorStats`, flat)."""
+
+    stats: ErrorStats = field(metadata=INLINE)
+    available: bool = field(default=True, init=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarkerErrorSequence(MarkerErrorValue):
+    """What :func:`marker_error_stats` returns: eq. 7 of one sequence, frame by frame.
+
+    Attributes
+    ----------
+    stats : ErrorStats
+    worst_frame : int or None
+        The frame of the largest per-frame mean error.
+    worst_frame_error_mm : float or None
+        That mean error, millimetres.
+    frame_error_mm : tuple of F float or None
+        Per-frame mean errors, millimetres (``None`` where no marker is visible).
+    errors_mm : (N,) float64
+        The visible errors, flat (internal: pooled by :meth:`MarkerError.combine`).
+    sequence : str
+        The sequence's name (set by :class:`MarkerError`).
+    """
+
+    worst_frame: int | None
+    worst_frame_error_mm: float | None
+    frame_error_mm: tuple[float | None, ...]
+    errors_mm: FloatArray = field(metadata=INTERNAL, compare=False, repr=False)
+    sequence: str = ""
+
+    def summary(self) -> Mapping[str, object]:
+        worst = None
+        if self.worst_frame is not None:
+            worst = {"frame": self.worst_frame, "error_mm": self.worst_frame_error_mm}
+        return {**self.stats.summary(), "worst_frame": worst}
+
+    def cells(self) -> Mapping[str, object]:
+        return {
+            **self.stats.summary(),
+            "worst_frame": self.worst_frame,
+            "worst_frame_error_mm": self.worst_frame_error_mm,
+        }
+
+
+@dataclass(frozen=True)
+class WorstFrame:
+    """The frame of the largest per-frame mean marker error among several sequences."""
+
+    sequence: str
+    frame: int
+    error_mm: float | None
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarkerErrorCombined(MarkerErrorValue):
+    """Eq. 7 pooled over sequences (every visible error of every sequence), worst frame."""
+
+    worst: WorstFrame | None
+    available: bool = field(default=True)
+
+    def summary(self) -> Mapping[str, object]:
+        worst = None if self.worst is None else dataclasses.asdict(self.worst)
+        return {**self.stats.summary(), "worst_frame": worst}
+
+    def cells(self) -> Mapping[str, object]:
+        w = self.worst
+        return {
+            **self.stats.summary(),
+            "worst_frame": None if w is None else f"{w.sequence}:{w.frame}",
+            "worst_frame_error_mm": None if w is None else w.error_mm,
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class MarkerErrorUnavailable(Unavailable):
+    """A sequence without ground-truth markers."""
+
+    sequence: str
+
+
+@dataclass(frozen=True)
+class FeatureMatch:
+    """What :func:`feature_accuracy` returns.
+
+    Attributes
+    ----------
+    share : float or None
+        ``n_correct / n_frames`` (None when no frame counts).
+    n_frames : int
+        Frames that count.
+    n_correct : int
+    frame_correct : tuple of F bool or None
+        Per frame: correct, wrong, or None when excluded.
+    """
+
+    share: float | None
+    n_frames: int
+    n_correct: int
+    frame_correct: tuple[bool | None, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeatureAccuracyCombined(MetricValue):
+    """Feature accuracy over several sequences (:class:`FeatureAccuracy`)."""
+
+    share: float | None
+    n_frames: int
+    n_correct: int
+    n_outside_image: int
+
+    def summary(self) -> Mapping[str, object]:
+        return {"feature_accuracy": self.share}
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeatureAccuracySequence(FeatureAccuracyCombined):
+    """Feature accuracy of one sequence; ``targets`` says what stood for the end effectors."""
+
+    targets: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointErrorCombined(MetricValue):
+    """Joint errors over several sequences, millimetres (:class:`JointError`)."""
+
+    n_frames: int
+    mean_error_mm: float | None
+    per_joint_mm: Mapping[str, float | None]
+    available: bool = field(default=True, init=False)
+
+    def summary(self) -> Mapping[str, object]:
+        return {"joint_mean_error_mm": self.mean_error_mm}
+
+
+@dataclass(frozen=True, kw_only=True)
+class JointErrorSequence(JointErrorCombined):
+    """Joint errors of one sequence; ``sum_mm`` (internal) per joint over its frames."""
+
+    sum_mm: FloatArray = field(metadata=INTERNAL, compare=False, repr=False)
+
+
+@dataclass(frozen=True, kw_only=True)
+class VoteCombined(MetricValue):
+    """Which hypothesis won the vote, over several sequences (:class:`VoteShare`)."""
+
+    n_frames: int
+    n_tracked: int
+    n_database: int
+    n_local: int
+    database_share: float | None
+    local_share: float | None
+
+    def summary(self) -> Mapping[str, object]:
+        return {"database_share": self.database_share}
+
+
+@dataclass(frozen=True, kw_only=True)
+class VoteSequence(VoteCombined):
+    """The vote of one sequence; ``database_frames`` where the database won."""
+
+    database_frames: tuple[int, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackedCombined(MetricValue):
+    """Frames tracked over several sequences (:class:`TrackedFrames`)."""
+
+    n_frames: int
+    n_tracked: int
+    n_untracked: int
+    n_no_person: int | None
+    tracked_share: float | None
+
+    def summary(self) -> Mapping[str, object]:
+        return {
+            "tracked_share": self.tracked_share,
+            "n_tracked": self.n_tracked,
+            "n_frames": self.n_frames,
+            "n_untracked": self.n_untracked,
+            "n_no_person": self.n_no_person,
+        }
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackedSequence(TrackedCombined):
+    """Frames tracked in one sequence; ``untracked_frames`` lists those that were not."""
+
+    untracked_frames: tuple[int, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimingCombined(MetricValue):
+    """Table 1 over several sequences (:func:`timing_table`)."""
+
+    table: Mapping[str, Mapping[str, float | None]]
+
+
+@dataclass(frozen=True, kw_only=True)
+class TimingSequence(TimingCombined):
+    """Table 1 of one sequence over ``frames`` frames; ``timing_ms`` (internal) raw."""
+
+    frames: int
+    timing_ms: FloatArray = field(metadata=INTERNAL, compare=False, repr=False)
 
 
 # ---------------------------------------------------------------------------------------
@@ -109,7 +467,7 @@ def marker_error_stats(
     visible: NDArray[np.bool_],
     *,
     threshold_m: float = WITHIN_THRESHOLD_M,
-) -> dict[str, Any]:
+) -> MarkerErrorSequence:
     """Eq. 7 and the statistics around it, from per-marker errors.
 
     Parameters
@@ -124,16 +482,13 @@ def marker_error_stats(
 
     Returns
     -------
-    dict
-        ``mean_error_mm`` (eq. 7: total error / total visible count), ``std_mm``,
-        ``median_mm``, ``p95_mm`` (over the individual visible marker errors, the
-        population eq. 7 averages), ``frame_std_mm``, ``frame_median_mm``,
-        ``frame_p95_mm`` (over the per-frame mean errors), ``worst_frame`` and
-        ``worst_frame_error_mm`` (the frame of the largest per-frame mean error),
-        ``within_share`` (share of frames with at least one visible marker whose visible
-        markers are all within ``threshold_m``), ``n_visible``, ``n_frames_with_markers``,
-        ``sum_mm``, ``n_within``; ``frame_error_mm`` (F per-frame means, ``None`` where no
-        marker is visible); ``_errors_mm`` (the visible errors, flat array).
+    MarkerErrorSequence
+        Its ``stats`` (:class:`ErrorStats`): ``mean_error_mm`` (eq. 7), the spread over
+        the visible marker errors and over the per-frame means, ``within_share`` (share
+        of frames with at least one visible marker whose visible markers are all within
+        ``threshold_m``); ``worst_frame`` and ``worst_frame_error_mm``; ``frame_error_mm``
+        (F per-frame means, ``None`` where no marker is visible); ``errors_mm`` (the
+        visible errors, flat).
 
     Examples
     --------
@@ -141,7 +496,7 @@ def marker_error_stats(
     >>> err = np.array([[0.01, 0.03, 0.0], [0.0, 0.0, 0.05]])
     >>> vis = np.array([[True, True, False], [False, False, True]])
     >>> s = marker_error_stats(err, vis)
-    >>> round(s["mean_error_mm"], 6), s["worst_frame"]
+    >>> round(s.stats.mean_error_mm, 6), s.worst_frame
     (30.0, 1)
     """
     e_mm = 1e3 * np.asarray(err_m, dtype=np.float64)
@@ -150,34 +505,21 @@ def marker_error_stats(
         raise ValueError(f"err_m {e_mm.shape} and visible {vis.shape} must be equal (F, M)")
     if not np.isfinite(e_mm[vis]).all():
         raise ValueError("a visible marker has a non-finite error")
-    e0 = np.where(vis, e_mm, 0.0)
     counts = vis.sum(axis=1)
-    sums = e0.sum(axis=1)
+    sums = np.where(vis, e_mm, 0.0).sum(axis=1)
     has = counts > 0
     frame_mean = np.full(e_mm.shape[0], np.nan)
     frame_mean[has] = sums[has] / counts[has]
     flat = e_mm[vis]
-    n = int(flat.size)
     within = has & (np.where(vis, e_mm, -np.inf).max(axis=1, initial=-np.inf) <= 1e3 * threshold_m)
-    out: dict[str, Any] = {
-        "mean_error_mm": _f(flat.sum() / n) if n else None,
-        "std_mm": _f(flat.std()) if n else None,
-        "median_mm": _f(np.median(flat)) if n else None,
-        "p95_mm": _f(np.percentile(flat, 95)) if n else None,
-        "frame_std_mm": _f(np.nanstd(frame_mean)) if has.any() else None,
-        "frame_median_mm": _f(np.nanmedian(frame_mean)) if has.any() else None,
-        "frame_p95_mm": _f(np.nanpercentile(frame_mean, 95)) if has.any() else None,
-        "worst_frame": int(np.nanargmax(frame_mean)) if has.any() else None,
-        "worst_frame_error_mm": _f(np.nanmax(frame_mean)) if has.any() else None,
-        "within_share": _f(within.sum() / has.sum()) if has.any() else None,
-        "n_visible": n,
-        "n_frames_with_markers": int(has.sum()),
-        "n_within": int(within.sum()),
-        "sum_mm": float(flat.sum()),
-        "frame_error_mm": [_f(v) for v in frame_mean],
-        "_errors_mm": flat,
-    }
-    return out
+    stats, worst = _error_stats(flat, frame_mean, int(within.sum()))
+    return MarkerErrorSequence(
+        stats=stats,
+        worst_frame=worst,
+        worst_frame_error_mm=None if worst is None else _f(frame_mean[worst]),
+        frame_error_mm=tuple(_f(v) for v in frame_mean),
+        errors_mm=flat,
+    )
 
 
 def feature_accuracy(
@@ -186,7 +528,7 @@ def feature_accuracy(
     targets_visible: NDArray[np.bool_],
     *,
     threshold_m: float = FEATURE_THRESHOLD_M,
-) -> dict[str, Any]:
+) -> FeatureMatch:
     """Share of frames whose five first extrema each lie near their own end effector.
 
     A frame counts when all five targets are visible (for a sequence:
@@ -207,7 +549,7 @@ def feature_accuracy(
 
     Returns
     -------
-    dict
+    FeatureMatch
         ``share`` (None when no frame counts), ``n_frames`` (frames that count),
         ``n_correct``, ``frame_correct`` (F values: true, false, or None when excluded).
 
@@ -215,7 +557,7 @@ def feature_accuracy(
     --------
     >>> import numpy as np
     >>> t = np.eye(5, 3)[None] * 1.0
-    >>> feature_accuracy(t[:, ::-1], t, np.ones((1, 5), bool))["share"]
+    >>> feature_accuracy(t[:, ::-1], t, np.ones((1, 5), bool)).share
     1.0
     """
     ext = np.asarray(extrema, dtype=np.float64)[:, :5]
@@ -236,12 +578,7 @@ def feature_accuracy(
         correct.append(bool((d[rows, cols] <= threshold_m).all()))
     n = sum(c is not None for c in correct)
     n_ok = sum(c is True for c in correct)
-    return {
-        "share": n_ok / n if n else None,
-        "n_frames": n,
-        "n_correct": n_ok,
-        "frame_correct": correct,
-    }
+    return FeatureMatch(n_ok / n if n else None, n, n_ok, tuple(correct))
 
 
 def timing_table(
@@ -371,186 +708,6 @@ def end_effector_targets(
     return tgt, vis, source
 
 
-# ---------------------------------------------------------------------------------------
-# plug-ins
-
-
-def _pooled_stats(per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-    """Combine :func:`marker_error_stats` dicts by pooling their visible errors."""
-    errs = [np.asarray(d["_errors_mm"], dtype=np.float64) for d in per_sequence]
-    flat = np.concatenate(errs) if errs else np.empty(0)
-    frames = np.array(
-        [np.nan if v is None else v for d in per_sequence for v in d["frame_error_mm"]],
-        dtype=np.float64,
-    )
-    n = int(flat.size)
-    has = np.isfinite(frames)
-    n_fr = sum(int(d["n_frames_with_markers"]) for d in per_sequence)
-    n_within = sum(int(d["n_within"]) for d in per_sequence)
-    worst = None
-    for d in per_sequence:
-        if d["worst_frame"] is not None and (
-            worst is None or d["worst_frame_error_mm"] > worst["error_mm"]
-        ):
-            worst = {
-                "sequence": d.get("sequence"),
-                "frame": d["worst_frame"],
-                "error_mm": d["worst_frame_error_mm"],
-            }
-    return {
-        "mean_error_mm": _f(flat.sum() / n) if n else None,
-        "std_mm": _f(flat.std()) if n else None,
-        "median_mm": _f(np.median(flat)) if n else None,
-        "p95_mm": _f(np.percentile(flat, 95)) if n else None,
-        "frame_std_mm": _f(np.std(frames[has])) if has.any() else None,
-        "frame_median_mm": _f(np.median(frames[has])) if has.any() else None,
-        "frame_p95_mm": _f(np.percentile(frames[has], 95)) if has.any() else None,
-        "worst": worst,
-        "within_share": n_within / n_fr if n_fr else None,
-        "n_visible": n,
-        "n_frames_with_markers": n_fr,
-        "n_within": n_within,
-        "sum_mm": float(flat.sum()),
-    }
-
-
-class MarkerError:
-    """Eq. 7, the average marker error, with spread, worst frame and the 10 cm share.
-
-    Over the tracked frames only (module docstring); an untracked frame's
-    ``frame_error_mm`` is ``None``.  A marker counts where the mocap ring sees it and both
-    positions are finite (the result's markers are NaN only where the sequence has no
-    vertex for a marker; :func:`posetrack.evaluation.report.evaluate` checks that).
-    """
-
-    name = "marker_error"
-
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        if seq.markers_cam is None or seq.marker_visible is None:
-            return {"available": False, "sequence": seq.name}
-        gt = seq.markers_cam
-        est = result.markers_cam
-        if gt.shape != est.shape:
-            raise ValueError(f"markers of sequence {gt.shape} and result {est.shape} differ")
-        vis = (
-            seq.marker_visible
-            & np.asarray(result.tracked, dtype=bool)[:, None]
-            & np.isfinite(est).all(axis=-1)
-            & np.isfinite(gt).all(axis=-1)
-        )
-        err = np.linalg.norm(np.nan_to_num(est) - np.nan_to_num(gt), axis=-1)
-        out = marker_error_stats(err, vis)
-        out["available"] = True
-        out["sequence"] = seq.name
-        return out
-
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        avail = [d for d in per_sequence if d.get("available")]
-        out = _pooled_stats(avail)
-        out["available"] = bool(avail)
-        return out
-
-
-class JointError:
-    """Per-joint mean distance to the ground-truth joints, millimetres (tracked frames)."""
-
-    name = "joint_error"
-
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        if seq.joints_cam is None:
-            return {"available": False}
-        tracked = np.asarray(result.tracked, dtype=bool)
-        d_mm = 1e3 * np.linalg.norm(result.joints_cam[tracked] - seq.joints_cam[tracked], axis=-1)
-        n = int(d_mm.shape[0])  # (n, 20)
-        return {
-            "available": True,
-            "n_frames": n,
-            "mean_error_mm": _f(d_mm.mean()) if n else None,
-            "per_joint_mm": {
-                j: _f(d_mm[:, i].mean()) if n else None for i, j in enumerate(JOINT_NAMES)
-            },
-            "_sum_mm": d_mm.sum(axis=0),
-        }
-
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        avail = [d for d in per_sequence if d.get("available")]
-        n = sum(int(d["n_frames"]) for d in avail)
-        if not n:
-            return {"available": False}
-        s = np.sum([d["_sum_mm"] for d in avail], axis=0) / n
-        return {
-            "available": True,
-            "n_frames": n,
-            "mean_error_mm": _f(s.mean()),
-            "per_joint_mm": {j: _f(s[i]) for i, j in enumerate(JOINT_NAMES)},
-        }
-
-
-class FeatureAccuracy:
-    """Share of frames whose first five extrema match the end effectors (§4, 86.1 %).
-
-    A frame counts when the five end-effector markers are visible to the mocap ring and
-    inside the depth image (:func:`end_effector_targets`); ``n_outside_image`` says how
-    many frames the image rule excluded.  Such a frame counts whether it was tracked or
-    not: an untracked frame with fewer than five extrema is a wrong one (the extraction
-    failed where the ground truth shows a person).
-    """
-
-    name = "feature_accuracy"
-
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        tgt, seen, source = end_effector_targets(seq, in_image=False)
-        vis = seen & targets_in_image(tgt, seq.camera)
-        out = feature_accuracy(result.extrema_cam, tgt, vis)
-        out.pop("frame_correct")
-        out["targets"] = source
-        out["n_outside_image"] = int((seen.all(axis=1) & ~vis.all(axis=1)).sum())
-        return out
-
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        n = sum(int(d["n_frames"]) for d in per_sequence)
-        ok = sum(int(d["n_correct"]) for d in per_sequence)
-        out = sum(int(d.get("n_outside_image", 0)) for d in per_sequence)
-        return {
-            "share": ok / n if n else None,
-            "n_frames": n,
-            "n_correct": ok,
-            "n_outside_image": out,
-        }
-
-
-class VoteShare:
-    """Which hypothesis won the vote (eq. 6), over the tracked frames."""
-
-    name = "vote"
-
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
-        tracked = result.tracked & (result.winner >= 0)
-        n = int(tracked.sum())
-        db = int((tracked & (result.winner == 1)).sum())
-        return {
-            "n_frames": int(result.n_frames),
-            "n_tracked": n,
-            "n_database": db,
-            "n_local": n - db,
-            "database_share": db / n if n else None,
-            "local_share": (n - db) / n if n else None,
-            "database_frames": [int(k) for k in np.flatnonzero(result.winner == 1)],
-        }
-
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        n = sum(int(d["n_tracked"]) for d in per_sequence)
-        db = sum(int(d["n_database"]) for d in per_sequence)
-        return {
-            "n_frames": sum(int(d["n_frames"]) for d in per_sequence),
-            "n_tracked": n,
-            "n_database": db,
-            "n_local": n - db,
-            "database_share": db / n if n else None,
-            "local_share": (n - db) / n if n else None,
-        }
-
-
 def no_person_frames(result: TrackResult, min_points: int | None = None) -> BoolArray | None:
     """The untracked frames that had no person: fewer foreground points than the tracker needs.
 
@@ -584,13 +741,225 @@ def no_person_frames(result: TrackResult, min_points: int | None = None) -> Bool
         value = tracker.get("min_points") if isinstance(tracker, dict) else None
         if isinstance(value, int) and not isinstance(value, bool):
             min_points = value
-        else:
+        else:  # an older result: the tracker's default (imported here only)
+            from posetrack.tracking.tracker import TrackerParams
+
             min_points = TrackerParams().min_points
     out: BoolArray = ~np.asarray(result.tracked, dtype=bool) & (np.asarray(n_pts) < min_points)
     return out
 
 
-class TrackedFrames:
+# ---------------------------------------------------------------------------------------
+# plug-ins
+
+S = TypeVar("S", bound=MetricValue)
+C = TypeVar("C", bound=MetricValue)
+
+
+class Metric(abc.ABC, Generic[S, C]):
+    """A metric plug-in: one sequence in, a value out; then values combined over sequences.
+
+    Subclasses set ``name`` and the fields they own (module docstring) and implement
+    :meth:`eval_sequence` and :meth:`combine`.
+    """
+
+    #: Key of its values under ``metrics`` in ``report.json``.
+    name: ClassVar[str]
+    #: Keys it adds to the flat summary of a sequence (``None`` where its value has none).
+    summary_fields: ClassVar[tuple[str, ...]] = ()
+    #: Its columns of ``per_sequence.csv`` (``None``: the ``summary_fields``).
+    table_fields: ClassVar[tuple[str, ...] | None] = None
+    #: Those of its columns that lead the table (the error, and how much it covers).
+    headline_fields: ClassVar[tuple[str, ...]] = ()
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """Its columns of ``per_sequence.csv``."""
+        return self.summary_fields if self.table_fields is None else self.table_fields
+
+    @abc.abstractmethod
+    def eval_sequence(self, seq: Sequence, result: TrackResult) -> S:
+        """The value of one sequence."""
+
+    @abc.abstractmethod
+    def combine(self, per_sequence: SequenceABC[S]) -> C:
+        """The value over several sequences, from their :meth:`eval_sequence` values."""
+
+    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, object]:
+        """:meth:`eval_sequence` as a plain dict (:meth:`MetricValue.as_dict`), for scripts."""
+        return self.eval_sequence(seq, result).as_dict()
+
+
+def table_columns(metrics: SequenceABC[Metric[Any, Any]]) -> tuple[str, ...]:
+    """The per-sequence table's metric columns: headline fields first, in metric order."""
+    lead = [c for m in metrics for c in m.columns if c in m.headline_fields]
+    return (*lead, *(c for m in metrics for c in m.columns if c not in m.headline_fields))
+
+
+class MarkerError(Metric[MarkerErrorSequence | MarkerErrorUnavailable, MarkerErrorCombined]):
+    """Eq. 7, the average marker error, with spread, worst frame and the 10 cm share.
+
+    Over the tracked frames only (module docstring); an untracked frame's
+    ``frame_error_mm`` is ``None``.  A marker counts where the mocap ring sees it and both
+    positions are finite (the result's markers are NaN only where the sequence has no
+    vertex for a marker; :func:`posetrack.evaluation.report.evaluate` checks that).
+    Combined, the visible errors of every sequence are pooled.
+    """
+
+    name = "marker_error"
+    summary_fields = (
+        "mean_error_mm", "std_mm", "median_mm", "p95_mm", "frame_std_mm", "worst_frame",
+        "within_10cm_share",
+    )  # fmt: skip
+    table_fields = (
+        "mean_error_mm", "std_mm", "median_mm", "p95_mm", "frame_std_mm", "worst_frame",
+        "worst_frame_error_mm", "within_10cm_share",
+    )  # fmt: skip
+    headline_fields = ("mean_error_mm",)
+
+    def eval_sequence(
+        self, seq: Sequence, result: TrackResult
+    ) -> MarkerErrorSequence | MarkerErrorUnavailable:
+        if seq.markers_cam is None or seq.marker_visible is None:
+            return MarkerErrorUnavailable(sequence=seq.name)
+        gt = seq.markers_cam
+        est = result.markers_cam
+        if gt.shape != est.shape:
+            raise ValueError(f"markers of sequence {gt.shape} and result {est.shape} differ")
+        vis = (
+            seq.marker_visible
+            & np.asarray(result.tracked, dtype=bool)[:, None]
+            & np.isfinite(est).all(axis=-1)
+            & np.isfinite(gt).all(axis=-1)
+        )
+        err = np.linalg.norm(np.nan_to_num(est) - np.nan_to_num(gt), axis=-1)
+        return dataclasses.replace(marker_error_stats(err, vis), sequence=seq.name)
+
+    def combine(
+        self, per_sequence: SequenceABC[MarkerErrorSequence | MarkerErrorUnavailable]
+    ) -> MarkerErrorCombined:
+        avail = [d for d in per_sequence if isinstance(d, MarkerErrorSequence)]
+        flat = np.concatenate([d.errors_mm for d in avail]) if avail else np.empty(0)
+        frames = [np.nan if v is None else v for d in avail for v in d.frame_error_mm]
+        n_within = sum(d.stats.n_within for d in avail)
+        stats, k = _error_stats(flat, np.array(frames, dtype=np.float64), n_within)
+        worst = None
+        if k is not None:  # the first of the worst frames: which sequence, which frame
+            ends = np.cumsum([len(d.frame_error_mm) for d in avail])
+            i = int(np.searchsorted(ends, k, side="right"))
+            frame = k - int(ends[i]) + len(avail[i].frame_error_mm)
+            worst = WorstFrame(avail[i].sequence, frame, avail[i].frame_error_mm[frame])
+        return MarkerErrorCombined(stats=stats, worst=worst, available=bool(avail))
+
+
+class JointError(Metric[JointErrorSequence | Unavailable, JointErrorCombined | Unavailable]):
+    """Per-joint mean distance to the ground-truth joints, millimetres (tracked frames)."""
+
+    name = "joint_error"
+    summary_fields = ("joint_mean_error_mm",)
+
+    def eval_sequence(self, seq: Sequence, result: TrackResult) -> JointErrorSequence | Unavailable:
+        if seq.joints_cam is None:
+            return Unavailable()
+        tracked = np.asarray(result.tracked, dtype=bool)
+        d_mm = 1e3 * np.linalg.norm(result.joints_cam[tracked] - seq.joints_cam[tracked], axis=-1)
+        n = int(d_mm.shape[0])  # (n, 20)
+        return JointErrorSequence(
+            n_frames=n,
+            mean_error_mm=_f(d_mm.mean()) if n else None,
+            per_joint_mm={
+                j: _f(d_mm[:, i].mean()) if n else None for i, j in enumerate(JOINT_NAMES)
+            },
+            sum_mm=d_mm.sum(axis=0),
+        )
+
+    def combine(
+        self, per_sequence: SequenceABC[JointErrorSequence | Unavailable]
+    ) -> JointErrorCombined | Unavailable:
+        avail = [d for d in per_sequence if isinstance(d, JointErrorSequence)]
+        n = sum(d.n_frames for d in avail)
+        if not n:
+            return Unavailable()
+        s = np.sum([d.sum_mm for d in avail], axis=0) / n
+        return JointErrorCombined(
+            n_frames=n,
+            mean_error_mm=_f(s.mean()),
+            per_joint_mm={j: _f(s[i]) for i, j in enumerate(JOINT_NAMES)},
+        )
+
+
+class FeatureAccuracy(Metric[FeatureAccuracySequence, FeatureAccuracyCombined]):
+    """Share of frames whose first five extrema match the end effectors (§4, 86.1 %).
+
+    A frame counts when the five end-effector markers are visible to the mocap ring and
+    inside the depth image (:func:`end_effector_targets`); ``n_outside_image`` says how
+    many frames the image rule excluded.  Such a frame counts whether it was tracked or
+    not: an untracked frame with fewer than five extrema is a wrong one (the extraction
+    failed where the ground truth shows a person).
+    """
+
+    name = "feature_accuracy"
+    summary_fields = ("feature_accuracy",)
+
+    def eval_sequence(self, seq: Sequence, result: TrackResult) -> FeatureAccuracySequence:
+        tgt, seen, source = end_effector_targets(seq, in_image=False)
+        vis = seen & targets_in_image(tgt, seq.camera)
+        fa = feature_accuracy(result.extrema_cam, tgt, vis)
+        return FeatureAccuracySequence(
+            share=fa.share,
+            n_frames=fa.n_frames,
+            n_correct=fa.n_correct,
+            targets=source,
+            n_outside_image=int((seen.all(axis=1) & ~vis.all(axis=1)).sum()),
+        )
+
+    def combine(
+        self, per_sequence: SequenceABC[FeatureAccuracySequence]
+    ) -> FeatureAccuracyCombined:
+        n = sum(d.n_frames for d in per_sequence)
+        ok = sum(d.n_correct for d in per_sequence)
+        return FeatureAccuracyCombined(
+            share=ok / n if n else None,
+            n_frames=n,
+            n_correct=ok,
+            n_outside_image=sum(d.n_outside_image for d in per_sequence),
+        )
+
+
+class VoteShare(Metric[VoteSequence, VoteCombined]):
+    """Which hypothesis won the vote (eq. 6), over the tracked frames."""
+
+    name = "vote"
+    summary_fields = ("database_share",)
+
+    def eval_sequence(self, seq: Sequence, result: TrackResult) -> VoteSequence:
+        tracked = result.tracked & (result.winner >= 0)
+        n = int(tracked.sum())
+        db = int((tracked & (result.winner == 1)).sum())
+        return VoteSequence(
+            n_frames=int(result.n_frames),
+            n_tracked=n,
+            n_database=db,
+            n_local=n - db,
+            database_share=db / n if n else None,
+            local_share=(n - db) / n if n else None,
+            database_frames=tuple(int(k) for k in np.flatnonzero(result.winner == 1)),
+        )
+
+    def combine(self, per_sequence: SequenceABC[VoteSequence]) -> VoteCombined:
+        n = sum(d.n_tracked for d in per_sequence)
+        db = sum(d.n_database for d in per_sequence)
+        return VoteCombined(
+            n_frames=sum(d.n_frames for d in per_sequence),
+            n_tracked=n,
+            n_database=db,
+            n_local=n - db,
+            database_share=db / n if n else None,
+            local_share=(n - db) / n if n else None,
+        )
+
+
+class TrackedFrames(Metric[TrackedSequence, TrackedCombined]):
     """How many frames were tracked, beside the errors that count tracked frames only.
 
     ``n_untracked`` counts every frame the tracker marked untracked, ``n_no_person`` those
@@ -599,35 +968,37 @@ class TrackedFrames:
     """
 
     name = "tracked"
+    summary_fields = ("tracked_share", "n_tracked", "n_frames", "n_untracked", "n_no_person")
+    headline_fields = ("tracked_share",)
 
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
+    def eval_sequence(self, seq: Sequence, result: TrackResult) -> TrackedSequence:
         tracked = np.asarray(result.tracked, dtype=bool)
         f = int(tracked.size)
         n = int(tracked.sum())
         none = no_person_frames(result)
-        return {
-            "n_frames": f,
-            "n_tracked": n,
-            "n_untracked": f - n,
-            "n_no_person": None if none is None else int(none.sum()),
-            "tracked_share": n / f if f else None,
-            "untracked_frames": [int(k) for k in np.flatnonzero(~tracked)],
-        }
+        return TrackedSequence(
+            n_frames=f,
+            n_tracked=n,
+            n_untracked=f - n,
+            n_no_person=None if none is None else int(none.sum()),
+            tracked_share=n / f if f else None,
+            untracked_frames=tuple(int(k) for k in np.flatnonzero(~tracked)),
+        )
 
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        f = sum(int(d["n_frames"]) for d in per_sequence)
-        n = sum(int(d["n_tracked"]) for d in per_sequence)
-        known = [d["n_no_person"] for d in per_sequence]
-        return {
-            "n_frames": f,
-            "n_tracked": n,
-            "n_untracked": f - n,
-            "n_no_person": None if None in known else sum(int(v) for v in known),
-            "tracked_share": n / f if f else None,
-        }
+    def combine(self, per_sequence: SequenceABC[TrackedSequence]) -> TrackedCombined:
+        f = sum(d.n_frames for d in per_sequence)
+        n = sum(d.n_tracked for d in per_sequence)
+        known = [d.n_no_person for d in per_sequence]
+        return TrackedCombined(
+            n_frames=f,
+            n_tracked=n,
+            n_untracked=f - n,
+            n_no_person=None if None in known else sum(v for v in known if v is not None),
+            tracked_share=n / f if f else None,
+        )
 
 
-class Timing:
+class Timing(Metric[TimingSequence, TimingCombined]):
     """Run time per stage (paper Table 1), over the frames after the first of each result.
 
     The first frame is left out: in a fresh process it would carry one-off costs
@@ -638,17 +1009,18 @@ class Timing:
 
     name = "timing"
 
-    def compute(self, seq: Sequence, result: TrackResult) -> dict[str, Any]:
+    def eval_sequence(self, seq: Sequence, result: TrackResult) -> TimingSequence:
         t = result.timing_ms[1:]
-        return {"table": timing_table(t), "_timing_ms": t, "frames": int(t.shape[0])}
+        return TimingSequence(table=timing_table(t), frames=int(t.shape[0]), timing_ms=t)
 
-    def combine(self, per_sequence: list[dict[str, Any]]) -> dict[str, Any]:
-        t = np.concatenate([d["_timing_ms"] for d in per_sequence], axis=0)
-        return {"table": timing_table(t)}
+    def combine(self, per_sequence: SequenceABC[TimingSequence]) -> TimingCombined:
+        parts = [d.timing_ms for d in per_sequence]
+        t = np.concatenate(parts, axis=0) if parts else np.empty((0, len(STAGES)))
+        return TimingCombined(table=timing_table(t))
 
 
 #: The metrics of a report, in column order.  Add a plug-in here.
-METRICS: tuple[Metric, ...] = (
+METRICS: tuple[Metric[Any, Any], ...] = (
     MarkerError(),
     JointError(),
     FeatureAccuracy(),

@@ -1,12 +1,16 @@
-"""The evaluation report: results paired with their sequences, metrics, tables, figures.
+"""The evaluation report: results paired with their sequences, scored, written.
 
 :func:`evaluate` reads tracking results (``posetrack track``), pairs each with the
 sequence it was made from (:func:`posetrack.io.result.locate_sequence`), runs every
 metric plug-in of :data:`posetrack.evaluation.metrics.METRICS` per sequence and combines
-them, grouped by (mode, resolution).  :func:`write_report` writes ``report.json``,
-``per_sequence.csv``, ``per_joint.csv``, ``timing.csv`` (``ablation.csv`` with several
-modes), ``report.md`` and ``figures/*.png``, each atomically, and only once all of them
-are made.  :func:`bench_extrema` makes the data of Fig. 3.
+them, grouped by (mode, resolution), into an
+:class:`~posetrack.evaluation.schema.EvaluationReport`.  :func:`write_report` writes
+``report.json`` (:func:`~posetrack.evaluation.schema.report_json`), ``per_sequence.csv``,
+``per_joint.csv``, ``timing.csv`` (``ablation.csv`` with several modes), ``report.md``
+(:mod:`posetrack.evaluation.tables`) and ``figures/*.png``, each atomically, and only
+once all of them are made.  The data of Fig. 3 come from ``posetrack bench-extrema``
+(:func:`posetrack.tracking.extrema_bench.bench_extrema`, read by
+:func:`read_extrema_cost`).
 
 Groups
 ------
@@ -21,7 +25,7 @@ Groups
 Checks
 ------
 Nothing is scored that cannot be scored right.  A result is refused (one-line
-:class:`EvaluationError` or :class:`~posetrack.io.result.ResultError`) when its sequence
+:class:`EvaluationError` or :class:`~posetrack.errors.ResultError`) when its sequence
 cannot be found, is not the one it was tracked on (its SHA-256 differs from the one the
 result records; ``allow_changed_sequence`` turns that into a warning), has another name,
 frame or marker count, or when the result has NaN for a marker the sequence has a vertex
@@ -31,21 +35,12 @@ that some (mode, resolution) group lacks; ``missing`` lists them, ``complete`` i
 and the ablation's ``COMBINED`` row is computed only over the sequences every mode has
 (``combined_sequences``).
 
-Schema
-------
-``schema_version`` 2 (``posetrack compare`` reads 1 and 2).  Since 1: errors count the
-tracked frames only; ``tracked_share``, ``n_untracked`` and ``n_no_person`` beside them;
-``complete``, ``missing``, ``warnings``; ``ablation.combined_sequences`` and
-``ablation.excluded_sequences``; ``inputs[].sequence_sha256`` and
-``inputs[].sequence_verified``.
+Schema: :mod:`posetrack.evaluation.schema`.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import io
 import json
-import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -53,128 +48,45 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
-from posetrack.body.skeleton import JOINT_NAMES
-from posetrack.errors import InputFileError
+from posetrack.errors import EvaluationError
 from posetrack.evaluation import plots
-from posetrack.evaluation.metrics import METRICS, Metric
+from posetrack.evaluation.metrics import METRICS, MarkerErrorSequence, Metric, VoteSequence
+from posetrack.evaluation.schema import (
+    KIND,
+    SCHEMA_VERSION,
+    Ablation,
+    AblationRow,
+    EvaluationReport,
+    GroupReport,
+    InputRecord,
+    Missing,
+    Scores,
+    report_json,
+)
+from posetrack.evaluation.tables import csv_text, report_markdown, report_tables
 from posetrack.io.atomic import write_bytes_atomic
-from posetrack.io.result import STAGES, TrackResult, locate_sequence, read_result
+from posetrack.io.result import SequenceLocation, TrackResult, locate_sequence, read_result
 from posetrack.io.sequence import Sequence as PtSequence
-from posetrack.io.sequence import SequenceReader, read_sequence
-from posetrack.provenance import file_sha256, make_provenance
+from posetrack.io.sequence import read_sequence
+from posetrack.provenance import file_sha256, make_provenance, to_json
 from posetrack.synth.run import SHORT_FRAMES
-from posetrack.tracking.extrema_bench import extrema_cost_per_n
-from posetrack.tracking.prepare import prepare
-from posetrack.tracking.tracker import TrackerParams
 
 __all__ = [
     "KIND",
     "SCHEMA_VERSION",
     "EvaluationError",
     "EvaluationReport",
-    "bench_extrema",
     "evaluate",
     "read_extrema_cost",
     "write_report",
 ]
 
+#: The modes in ablation order.
 MODES = ("local", "db", "hybrid")
-KIND = "posetrack-evaluation"
-SCHEMA_VERSION = 2
 #: The manifest ``posetrack synth`` writes into a sequence folder.
 SUITE_MANIFEST = "suite.json"
 _SUITE_KIND = "posetrack-synth-manifest"
-
-
-class EvaluationError(InputFileError):
-    """An input of the evaluation is missing or does not match (one line, file named)."""
-
-
-@dataclass(frozen=True, eq=False)
-class EvaluationReport:
-    """What :func:`evaluate` returns.
-
-    Attributes
-    ----------
-    data : dict
-        The JSON-able content of ``report.json``.
-    tables : dict of str -> pandas.DataFrame
-        ``per_sequence``, ``per_joint``, ``timing`` and, with several modes, ``ablation``.
-    """
-
-    data: dict[str, Any]
-    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
-
-    @property
-    def overall_mean_error_mm(self) -> float | None:
-        """Eq. 7 over all sequences of the primary group, millimetres."""
-        v = self.data["overall"]["mean_error_mm"]
-        return None if v is None else float(v)
-
-    @property
-    def complete(self) -> bool:
-        """False when a sequence is missing somewhere (:attr:`missing`)."""
-        return not self.data["missing"]
-
-    @property
-    def missing(self) -> list[dict[str, Any]]:
-        """What is missing: ``sequence``, ``mode`` and ``resolution`` (or None), ``reason``."""
-        out: list[dict[str, Any]] = self.data["missing"]
-        return out
-
-    @property
-    def warnings(self) -> list[str]:
-        """Warnings about the inputs (one line each), also in ``report.md``."""
-        out: list[str] = self.data["warnings"]
-        return out
-
-    def missing_summary(self) -> str:
-        """The missing inputs on one line (empty when complete)."""
-        return "; ".join(f"{m['sequence']}: {m['reason']}" for m in self.missing)
-
-
-def _public(d: Mapping[str, Any]) -> dict[str, Any]:
-    """A metric dict without its internal (``_``) keys."""
-    return {k: v for k, v in d.items() if not k.startswith("_")}
-
-
-def _summary(metrics: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """The headline numbers of one sequence (or a combination), flat."""
-    me = metrics.get("marker_error", {})
-    je = metrics.get("joint_error", {})
-    fa = metrics.get("feature_accuracy", {})
-    vo = metrics.get("vote", {})
-    tr = metrics.get("tracked", {})
-    worst = me.get("worst")
-    if worst is None and me.get("worst_frame") is not None:
-        worst = {"frame": me["worst_frame"], "error_mm": me["worst_frame_error_mm"]}
-    return {
-        "mean_error_mm": me.get("mean_error_mm"),
-        "tracked_share": tr.get("tracked_share"),
-        "std_mm": me.get("std_mm"),
-        "median_mm": me.get("median_mm"),
-        "p95_mm": me.get("p95_mm"),
-        "frame_std_mm": me.get("frame_std_mm"),
-        "worst_frame": worst,
-        "within_10cm_share": me.get("within_share"),
-        "joint_mean_error_mm": je.get("mean_error_mm"),
-        "feature_accuracy": fa.get("share"),
-        "database_share": vo.get("database_share"),
-        "n_tracked": tr.get("n_tracked", vo.get("n_tracked")),
-        "n_frames": tr.get("n_frames", vo.get("n_frames")),
-        "n_untracked": tr.get("n_untracked"),
-        "n_no_person": tr.get("n_no_person"),
-    }
-
-
-@dataclass
-class _Group:
-    mode: str
-    resolution: str
-    names: list[str] = field(default_factory=list)
-    per_seq: list[dict[str, dict[str, Any]]] = field(default_factory=list)
 
 
 def _check_pair(rp: Path, res: TrackResult, sp: Path, seq: PtSequence) -> None:
@@ -225,14 +137,12 @@ def _read_manifest(path: Path) -> list[tuple[str, str]] | None:
     return out
 
 
-def _missing(
-    groups: Mapping[tuple[str, str], _Group], folders: Sequence[Path]
-) -> list[dict[str, Any]]:
+def _missing(groups: Sequence[GroupReport], folders: Sequence[Path]) -> tuple[Missing, ...]:
     """What is missing: every sequence of a group or of a suite manifest, in every group."""
     names: list[str] = []
-    for g in groups.values():
+    for g in groups:
         names.extend(n for n in g.names if n not in names)
-    missing: list[dict[str, Any]] = []
+    missing: list[Missing] = []
     no_file: set[str] = set()
     for folder in folders:
         mf = folder / SUITE_MANIFEST
@@ -242,29 +152,182 @@ def _missing(
                 names.append(name)
             if not (folder / file).is_file() and name not in no_file:
                 no_file.add(name)
-                missing.append(
-                    {
-                        "sequence": name,
-                        "mode": None,
-                        "resolution": None,
-                        "reason": f"listed in {mf} but its file {folder / file} is missing",
-                    }
-                )
-    for (mode, resn), g in groups.items():
+                reason = f"listed in {mf} but its file {folder / file} is missing"
+                missing.append(Missing(name, None, None, reason))
+    for g in groups:
         for n in names:
             if n not in g.names and n not in no_file:
-                missing.append(
-                    {"sequence": n, "mode": mode, "resolution": resn,
-                     "reason": f"no {mode}/{resn} result"}
-                )  # fmt: skip
-    return missing
+                missing.append(Missing(n, g.mode, g.resolution, f"no {g.key} result"))
+    return tuple(missing)
+
+
+@dataclass
+class _Pairing:
+    """The results read so far, each paired with its sequence and scored."""
+
+    dirs: list[Path]
+    allow_changed: bool
+    metrics: tuple[Metric[Any, Any], ...]
+    hashes: dict[Path, str] = field(default_factory=dict)
+    sequences: dict[Path, PtSequence] = field(default_factory=dict)
+    groups: dict[tuple[str, str], list[Scores]] = field(default_factory=dict)
+    configs: dict[tuple[str, str], Mapping[str, Any]] = field(default_factory=dict)
+    inputs: list[InputRecord] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    folders: list[Path] = field(default_factory=list)
+
+    def _located(self, rp: Path, loc: SequenceLocation) -> None:
+        """Refuse a changed sequence (unless allowed), warn about an unverified one."""
+        if loc.changed:
+            if not self.allow_changed:
+                raise EvaluationError(
+                    rp, f"{loc.change()} (track it again, or --allow-changed-sequence)"
+                )
+            self.warnings.append(
+                f"{rp} scored against {loc.path}, which changed since it was tracked "
+                f"(SHA-256 {str(loc.recorded_sha256)[:12]}... then, {str(loc.sha256)[:12]}... now)"
+            )
+        elif not loc.verified:
+            self.warnings.append(
+                f"{rp} records no SHA-256 of its sequence: {loc.path} not verified"
+            )
+
+    def _sequence(self, sp: Path) -> PtSequence:
+        key = sp.resolve()
+        if key not in self.sequences:
+            self.sequences[key] = read_sequence(sp, load_depth=False)
+        if key.parent not in self.folders:
+            self.folders.append(key.parent)
+        return self.sequences[key]
+
+    def add(self, rp: Path) -> None:
+        """Read result ``rp``, find and check its sequence, score it."""
+        res = read_result(rp)
+        loc = locate_sequence(rp, res, search_dirs=self.dirs, hashes=self.hashes)
+        self._located(rp, loc)
+        sp = loc.path
+        seq = self._sequence(sp)
+        _check_pair(rp, res, sp, seq)
+        key = (res.mode, res.resolution)
+        group = self.groups.setdefault(key, [])
+        if any(s.name == seq.name for s in group):
+            raise EvaluationError(
+                rp, f"sequence '{seq.name}' given twice for {res.mode}/{res.resolution}"
+            )
+        self.configs.setdefault(key, res.config)
+        values = tuple(m.eval_sequence(seq, res) for m in self.metrics)
+        group.append(Scores(seq.name, self.metrics, values, short=res.n_frames < SHORT_FRAMES))
+        self.inputs.append(
+            InputRecord(
+                path=str(rp),
+                sha256=file_sha256(rp),
+                sequence=seq.name,
+                sequence_file=str(sp),
+                sequence_sha256=loc.sha256 or self.hashes.get(sp.resolve()) or file_sha256(sp),
+                sequence_verified=loc.verified,
+                mode=res.mode,
+                resolution=res.resolution,
+                provenance=res.provenance,
+            )
+        )
+
+
+def _combine(per_sequence: Sequence[Scores], metrics: tuple[Metric[Any, Any], ...]) -> Scores:
+    """Every metric combined over the sequences: the ``COMBINED`` row."""
+    values = tuple(m.combine([s.values[i] for s in per_sequence]) for i, m in enumerate(metrics))
+    return Scores("COMBINED", metrics, values)
+
+
+def _mode_order(mode: str) -> tuple[bool, int, str]:
+    return (mode not in MODES, MODES.index(mode) if mode in MODES else 0, mode)
+
+
+def _modes(groups: Mapping[tuple[str, str], GroupReport]) -> dict[str, GroupReport]:
+    """Each mode's group at full resolution, else half, in :data:`MODES` order."""
+    modes = sorted({k[0] for k in groups}, key=_mode_order)
+    return {m: groups[(m, "full")] if (m, "full") in groups else groups[(m, "half")] for m in modes}
+
+
+def _timing(groups: Mapping[tuple[str, str], GroupReport]) -> dict[str, GroupReport]:
+    """Per resolution, the group of Table 1: hybrid, else the first mode in MODES order."""
+    out: dict[str, GroupReport] = {}
+    for resn in ("full", "half"):
+        cands = sorted(
+            (k for k in groups if k[1] == resn),
+            key=lambda k: MODES.index(k[0]) if k[0] in MODES else len(MODES),
+        )
+        if cands:
+            out[resn] = groups[("hybrid", resn) if ("hybrid", resn) in groups else cands[0]]
+    return out
+
+
+def _ablation_row(name: str, scores: Mapping[str, Scores | None]) -> AblationRow:
+    return AblationRow(
+        name,
+        {m: None if s is None else s.mean_error_mm for m, s in scores.items()},
+        {m: None if s is None else s.std_mm for m, s in scores.items()},
+    )
+
+
+def _ablation(modes: Mapping[str, GroupReport], metrics: tuple[Metric[Any, Any], ...]) -> Ablation:
+    """The ablation table; its COMBINED row only over sequences present in every mode."""
+    names: list[str] = []
+    for g in modes.values():
+        names.extend(n for n in g.names if n not in names)
+    cols = [m for m in MODES if m in modes] + [m for m in modes if m not in MODES]
+    rows = tuple(_ablation_row(n, {m: modes[m].sequence(n) for m in cols}) for n in names)
+    common = [n for n in names if all(n in modes[m].names for m in cols)]
+    combined: dict[str, Scores | None] = {}
+    for m in cols:
+        g = modes[m]
+        if len(g.names) == len(common):  # the mode's own overall row
+            combined[m] = g.overall
+        else:
+            combined[m] = _combine([s for s in g.sequences if s.name in common], metrics)
+    return Ablation(
+        columns=tuple(cols),
+        rows=rows,
+        combined=_ablation_row("COMBINED", combined),
+        combined_sequences=tuple(common),
+        excluded_sequences=tuple(n for n in names if n not in common),
+    )
+
+
+def _report(
+    pairing: _Pairing, extrema_cost: Mapping[str, Any] | None, command: str | None
+) -> EvaluationReport:
+    """The report of the paired results."""
+    metrics = pairing.metrics
+    groups = {
+        k: GroupReport(k[0], k[1], tuple(seqs), _combine(seqs, metrics))
+        for k, seqs in pairing.groups.items()
+    }
+    primary = next(
+        (k for k in (("hybrid", "full"), ("hybrid", "half")) if k in groups), sorted(groups)[0]
+    )
+    modes = _modes(groups)
+    return EvaluationReport(
+        primary=groups[primary],
+        groups=tuple(groups.values()),
+        modes=modes,
+        timing=_timing(groups),
+        ablation=_ablation(modes, metrics) if len(modes) > 1 else None,
+        missing=_missing(tuple(groups.values()), pairing.folders),
+        warnings=tuple(pairing.warnings),
+        inputs=tuple(pairing.inputs),
+        provenance=make_provenance(
+            command=command, config={}, inputs=[i.path for i in pairing.inputs]
+        ),
+        config=pairing.configs.get(primary, {}),
+        extrema_cost=dict(extrema_cost) if extrema_cost is not None else None,
+    )
 
 
 def evaluate(
     result_paths: Sequence[str | Path],
     *,
     extrema_cost: Mapping[str, Any] | None = None,
-    metrics: Sequence[Metric] = METRICS,
+    metrics: Sequence[Metric[Any, Any]] = METRICS,
     command: str | None = None,
     sequence_dirs: Sequence[str | Path] = (),
     allow_changed_sequence: bool = False,
@@ -276,7 +339,8 @@ def evaluate(
     result_paths : paths
         Result files (``posetrack track``); several modes and resolutions may be mixed.
     extrema_cost : mapping, optional
-        The data of Fig. 3 (:func:`bench_extrema`, ``posetrack bench-extrema``).
+        The data of Fig. 3 (:func:`~posetrack.tracking.extrema_bench.bench_extrema`,
+        ``posetrack bench-extrema``).
     metrics : sequence of Metric
         The plug-ins (default :data:`~posetrack.evaluation.metrics.METRICS`).
     command : str, optional
@@ -309,238 +373,13 @@ def evaluate(
     for d in dirs:
         if not d.is_dir():
             raise EvaluationError(d, "not a folder (of sequences)")
-    hashes: dict[Path, str] = {}
-    seq_cache: dict[Path, PtSequence] = {}
-    groups: dict[tuple[str, str], _Group] = {}
-    inputs: list[dict[str, Any]] = []
-    configs: dict[tuple[str, str], dict[str, Any]] = {}
-    warnings: list[str] = []
-    folders: list[Path] = []
+    pairing = _Pairing(dirs, allow_changed_sequence, tuple(metrics))
     for rp in map(Path, result_paths):
-        res = read_result(rp)
-        loc = locate_sequence(rp, res, search_dirs=dirs, hashes=hashes)
-        sp = loc.path
-        if loc.changed:
-            if not allow_changed_sequence:
-                raise EvaluationError(
-                    rp, f"{loc.change()} (track it again, or --allow-changed-sequence)"
-                )
-            warnings.append(
-                f"{rp} scored against {sp}, which changed since it was tracked "
-                f"(SHA-256 {str(loc.recorded_sha256)[:12]}... then, {str(loc.sha256)[:12]}... now)"
-            )
-        elif not loc.verified:
-            warnings.append(f"{rp} records no SHA-256 of its sequence: {sp} not verified")
-        key_path = sp.resolve()
-        if key_path not in seq_cache:
-            seq_cache[key_path] = read_sequence(sp, load_depth=False)
-        if key_path.parent not in folders:
-            folders.append(key_path.parent)
-        seq = seq_cache[key_path]
-        _check_pair(rp, res, sp, seq)
-        g = groups.setdefault((res.mode, res.resolution), _Group(res.mode, res.resolution))
-        if seq.name in g.names:
-            raise EvaluationError(
-                rp, f"sequence '{seq.name}' given twice for {res.mode}/{res.resolution}"
-            )
-        g.names.append(seq.name)
-        configs.setdefault((res.mode, res.resolution), res.config)
-        g.per_seq.append({m.name: m.compute(seq, res) for m in metrics})
-        inputs.append(
-            {
-                "path": str(rp),
-                "sha256": file_sha256(rp),
-                "sequence": seq.name,
-                "sequence_file": str(sp),
-                "sequence_sha256": loc.sha256 or hashes.get(key_path) or file_sha256(sp),
-                "sequence_verified": loc.verified,
-                "mode": res.mode,
-                "resolution": res.resolution,
-                "provenance": res.provenance,
-            }
-        )
+        pairing.add(rp)
     for d in dirs:
-        if d.resolve() not in folders:
-            folders.append(d.resolve())
-    missing = _missing(groups, folders)
-
-    def group_data(g: _Group) -> dict[str, Any]:
-        combined = {m.name: _public(m.combine([p[m.name] for p in g.per_seq])) for m in metrics}
-        seqs = {}
-        for name, p in zip(g.names, g.per_seq, strict=True):
-            pm = {k: _public(v) for k, v in p.items()}
-            summ = _summary(pm)
-            n = summ.get("n_frames")
-            summ["short"] = bool(isinstance(n, int) and n < SHORT_FRAMES)
-            seqs[name] = {**summ, "metrics": pm}
-        return {
-            "mode": g.mode,
-            "resolution": g.resolution,
-            "overall": {**_summary(combined), "metrics": combined},
-            "sequences": seqs,
-        }
-
-    gdata = {k: group_data(g) for k, g in groups.items()}
-    keys = list(gdata)
-    primary = next(
-        (k for k in (("hybrid", "full"), ("hybrid", "half")) if k in gdata), sorted(keys)[0]
-    )
-    modes: dict[str, Any] = {}
-    mode_groups: dict[str, _Group] = {}
-    for mode in sorted(
-        {k[0] for k in keys}, key=lambda m: (m not in MODES, MODES.index(m) if m in MODES else 0, m)
-    ):
-        k = (mode, "full") if (mode, "full") in gdata else (mode, "half")
-        modes[mode] = gdata[k]
-        mode_groups[mode] = groups[k]
-    timing: dict[str, Any] = {}
-    for resn in ("full", "half"):
-        cands = [k for k in keys if k[1] == resn]
-        if not cands:
-            continue
-        k = (
-            ("hybrid", resn)
-            if ("hybrid", resn) in gdata
-            else sorted(cands, key=lambda c: MODES.index(c[0]) if c[0] in MODES else 9)[0]
-        )
-        timing[resn] = {"mode": k[0], **gdata[k]["overall"]["metrics"].get("timing", {})}
-
-    ablation = _ablation(modes, mode_groups, metrics) if len(modes) > 1 else None
-    extra_inputs = [i["path"] for i in inputs]
-    data: dict[str, Any] = {
-        "kind": KIND,
-        "schema_version": SCHEMA_VERSION,
-        "primary": {"mode": primary[0], "resolution": primary[1]},
-        "overall": gdata[primary]["overall"],
-        "sequences": gdata[primary]["sequences"],
-        "modes": modes,
-        "groups": {f"{m}/{r}": v for (m, r), v in gdata.items()},
-        "timing": timing,
-        "ablation": ablation,
-        "extrema_cost": dict(extrema_cost) if extrema_cost is not None else None,
-        "complete": not missing,
-        "missing": missing,
-        "warnings": warnings,
-        "inputs": inputs,
-        "provenance": make_provenance(command=command, config={}, inputs=extra_inputs),
-        "stages": list(STAGES),
-        # the resolved tracker configuration of the primary results (posetrack compare)
-        "config": configs.get(primary, {}),
-    }
-    data["mean_error_mm"] = data["overall"]["mean_error_mm"]
-    report = EvaluationReport(data=data)
-    report.tables.update(_tables(data))
-    return report
-
-
-def _ablation(
-    modes: Mapping[str, Any], mode_groups: Mapping[str, _Group], metrics: Sequence[Metric]
-) -> dict[str, Any]:
-    """The ablation table; its COMBINED row only over sequences present in every mode."""
-    names: list[str] = []
-    for m in modes.values():
-        names.extend(n for n in m["sequences"] if n not in names)
-    cols = [m for m in MODES if m in modes] + [m for m in modes if m not in MODES]
-    rows = []
-    for n in names:
-        row: dict[str, Any] = {"sequence": n}
-        for m in cols:
-            s = modes[m]["sequences"].get(n)
-            row[m] = None if s is None else s["mean_error_mm"]
-            row[f"{m}_std"] = None if s is None else s["std_mm"]
-        rows.append(row)
-    common = [n for n in names if all(n in mode_groups[m].names for m in cols)]
-    comb: dict[str, Any] = {"sequence": "COMBINED"}
-    for m in cols:
-        g = mode_groups[m]
-        if len(g.names) == len(common):  # the mode's own overall row
-            s = modes[m]["overall"]
-        else:
-            sub = [p for n, p in zip(g.names, g.per_seq, strict=True) if n in common]
-            s = _summary({mt.name: mt.combine([p[mt.name] for p in sub]) for mt in metrics})
-        comb[m] = s["mean_error_mm"]
-        comb[f"{m}_std"] = s["std_mm"]
-    return {
-        "columns": cols,
-        "rows": rows,
-        "combined": comb,
-        "combined_sequences": common,
-        "excluded_sequences": [n for n in names if n not in common],
-        "units": "mm",
-    }
-
-
-_SEQ_COLS = (
-    "mean_error_mm",
-    "tracked_share",
-    "std_mm",
-    "median_mm",
-    "p95_mm",
-    "frame_std_mm",
-    "worst_frame",
-    "worst_frame_error_mm",
-    "within_10cm_share",
-    "joint_mean_error_mm",
-    "feature_accuracy",
-    "database_share",
-    "n_tracked",
-    "n_frames",
-    "n_untracked",
-    "n_no_person",
-)
-
-
-def _row(name: str, s: Mapping[str, Any]) -> dict[str, Any]:
-    w = s.get("worst_frame") or {}
-    row: dict[str, Any] = {"sequence": name}
-    for c in _SEQ_COLS:
-        if c == "worst_frame":
-            row[c] = w.get("frame") if name != "COMBINED" else _worst_label(w)
-        elif c == "worst_frame_error_mm":
-            row[c] = w.get("error_mm")
-        else:
-            row[c] = s.get(c)
-    return row
-
-
-def _worst_label(w: Mapping[str, Any]) -> str | None:
-    if not w:
-        return None
-    return f"{w.get('sequence')}:{w.get('frame')}"
-
-
-def _tables(data: Mapping[str, Any]) -> dict[str, pd.DataFrame]:
-    seq_rows, joint_rows = [], []
-    for g in data["groups"].values():
-        items = [*g["sequences"].items(), ("COMBINED", g["overall"])]
-        for name, s in items:
-            seq_rows.append({"mode": g["mode"], "resolution": g["resolution"], **_row(name, s)})
-            pj = s["metrics"].get("joint_error", {}).get("per_joint_mm", {})
-            joint_rows.append(
-                {
-                    "mode": g["mode"],
-                    "resolution": g["resolution"],
-                    "sequence": name,
-                    **{j: pj.get(j) for j in JOINT_NAMES},
-                }
-            )
-    t_rows = []
-    for resn, t in data["timing"].items():
-        for stage, v in t.get("table", {}).items():
-            t_rows.append({"resolution": resn, "mode": t["mode"], "stage": stage, **v})
-    tables = {
-        "per_sequence": pd.DataFrame(seq_rows),
-        "per_joint": pd.DataFrame(joint_rows),
-        "timing": pd.DataFrame(
-            t_rows,
-            columns=["resolution", "mode", "stage", "mean_ms", "median_ms", "p95_ms", "share"],
-        ),
-    }
-    ab = data.get("ablation")
-    if ab:
-        cols = ["sequence", *ab["columns"], *(f"{m}_std" for m in ab["columns"])]
-        tables["ablation"] = pd.DataFrame([*ab["rows"], ab["combined"]], columns=cols)
-    return tables
+        if d.resolve() not in pairing.folders:
+            pairing.folders.append(d.resolve())
+    return _report(pairing, extrema_cost, command)
 
 
 # ---------------------------------------------------------------------------------------
@@ -551,28 +390,34 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "sequence"
 
 
-def _fmt(v: Any) -> str:
-    if v is None or (isinstance(v, float) and not math.isfinite(v)):
-        return "–"
-    if isinstance(v, float):
-        return f"{v:.3g}" if abs(v) < 1 else f"{v:.1f}"
-    return str(v)
-
-
-def _md_table(df: pd.DataFrame) -> str:
-    cols = [str(c) for c in df.columns]
-    lines = ["| " + " | ".join(cols) + " |", "| " + " | ".join("---" for _ in cols) + " |"]
-    for rec in df.to_dict(orient="records"):
-        vals = [None if isinstance(v, float) and math.isnan(v) else v for v in rec.values()]
-        lines.append("| " + " | ".join(_fmt(v) for v in vals) + " |")
-    return "\n".join(lines)
-
-
-def _csv(df: pd.DataFrame, regenerate: str) -> str:
-    buf = io.StringIO()
-    buf.write(f"# {regenerate}\n")
-    df.to_csv(buf, index=False, lineterminator="\n")
-    return buf.getvalue()
+def _figures(report: EvaluationReport) -> tuple[dict[str, bytes], dict[str, str]]:
+    """The figures' PNG bytes by path in the report folder, and their links by label."""
+    files: dict[str, bytes] = {}
+    links: dict[str, str] = {}
+    for s in report.primary.sequences:
+        me = s.value(MarkerErrorSequence)
+        if me is None:
+            continue
+        vote = s.value(VoteSequence)
+        rel = f"figures/error_{_safe(s.name)}.png"
+        files[rel] = plots.frame_error_png(
+            s.name,
+            me.frame_error_mm,
+            vote.database_frames if vote is not None else [],
+            mean_error_mm=me.stats.mean_error_mm,
+        )
+        links[f"per-frame error, {s.name}"] = rel
+    ab = report.ablation
+    if ab:
+        seqs = [r.sequence for r in ab.rows]
+        means = {m: [r.mean_mm[m] for r in ab.rows] for m in ab.columns}
+        stds = {m: [r.std_mm[m] for r in ab.rows] for m in ab.columns}
+        files["figures/ablation.png"] = plots.ablation_png(seqs, means, stds)
+        links["ablation (Fig. 5)"] = "figures/ablation.png"
+    if report.extrema_cost:
+        files["figures/extrema_cost.png"] = plots.extrema_cost_png(report.extrema_cost)
+        links["extrema cost per n (Fig. 3)"] = "figures/extrema_cost.png"
+    return files, links
 
 
 def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Path]:
@@ -586,42 +431,13 @@ def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Pat
         The files written (``report.json``, ``report.md``, the CSV tables, the figures).
     """
     out = Path(out_dir)
-    data = report.data
-    regen = f"made by: {data['provenance'].get('command') or 'posetrack.evaluation.evaluate'}"
-    files: dict[str, bytes] = {}
-
-    # figures
-    fig_links: dict[str, str] = {}
-    for name, s in data["sequences"].items():
-        me = s["metrics"].get("marker_error", {})
-        if not me.get("available"):
-            continue
-        rel = f"figures/error_{_safe(name)}.png"
-        files[rel] = plots.frame_error_png(
-            name,
-            me["frame_error_mm"],
-            s["metrics"].get("vote", {}).get("database_frames", []),
-            mean_error_mm=me.get("mean_error_mm"),
-        )
-        fig_links[f"per-frame error, {name}"] = rel
-    ab = data.get("ablation")
-    if ab:
-        seqs = [r["sequence"] for r in ab["rows"]]
-        means = {m: [r[m] for r in ab["rows"]] for m in ab["columns"]}
-        stds = {m: [r[f"{m}_std"] for r in ab["rows"]] for m in ab["columns"]}
-        files["figures/ablation.png"] = plots.ablation_png(seqs, means, stds)
-        fig_links["ablation (Fig. 5)"] = "figures/ablation.png"
-    if data.get("extrema_cost"):
-        files["figures/extrema_cost.png"] = plots.extrema_cost_png(data["extrema_cost"])
-        fig_links["extrema cost per n (Fig. 3)"] = "figures/extrema_cost.png"
-
-    # tables
-    for tname, df in report.tables.items():
-        files[f"{tname}.csv"] = _csv(df, regen).encode("utf-8")
-    text = json.dumps(data, sort_keys=True, indent=1, allow_nan=False, default=_json_default)
-    files["report.json"] = text.encode("utf-8")
-    files["report.md"] = _markdown(report, fig_links, regen).encode("utf-8")
-
+    regen = f"made by: {report.provenance.get('command') or 'posetrack.evaluation.evaluate'}"
+    files, fig_links = _figures(report)
+    tables = report_tables(report)
+    for tname, df in tables.items():
+        files[f"{tname}.csv"] = csv_text(df, regen).encode("utf-8")
+    files["report.json"] = to_json(report_json(report), finite=True).encode("utf-8")
+    files["report.md"] = report_markdown(report, tables, fig_links, regen).encode("utf-8")
     written: dict[str, Path] = {}
     (out / "figures").mkdir(parents=True, exist_ok=True)
     for rel, b in files.items():
@@ -630,200 +446,7 @@ def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Pat
     return written
 
 
-def _json_default(o: object) -> object:
-    if isinstance(o, np.generic):
-        v = o.item()
-        return None if isinstance(v, float) and not math.isfinite(v) else v
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def _markdown(report: EvaluationReport, figs: Mapping[str, str], regen: str) -> str:
-    d = report.data
-    t = report.tables
-    ov = d["overall"]
-    p = d["primary"]
-    parts = [
-        "# posetrack evaluation",
-        "",
-        f"<!-- {regen} -->",
-        "",
-        f"Primary results: mode `{p['mode']}`, resolution `{p['resolution']}`. "
-        f"Average marker error (eq. 7, over the tracked frames): "
-        f"**{_fmt(ov['mean_error_mm'])} mm** (std {_fmt(ov['std_mm'])} mm); "
-        f"frames tracked: {_fmt(ov.get('n_tracked'))} of {_fmt(ov.get('n_frames'))} "
-        f"(share {_fmt(ov.get('tracked_share'))}; without a person: "
-        f"{_fmt(ov.get('n_no_person'))}); frames within 10 cm: "
-        f"{_fmt(ov['within_10cm_share'])}; feature accuracy: {_fmt(ov['feature_accuracy'])} "
-        f"(paper 0.861); database won {_fmt(ov['database_share'])} of the tracked frames.",
-        "",
-    ]
-    if d.get("missing"):
-        parts += [
-            "## Incomplete inputs",
-            "",
-            "Missing below; each mode's numbers are over the sequences it has, the "
-            "ablation's COMBINED row over those every mode has.",
-            "",
-        ]
-        parts += [f"- {m['sequence']}: {m['reason']}" for m in d["missing"]]
-        parts += [""]
-    if d.get("warnings"):
-        parts += ["## Warnings", ""]
-        parts += [f"- {w}" for w in d["warnings"]]
-        parts += [""]
-    parts += [
-        "## Per sequence",
-        "",
-        "Errors in mm over the tracked frames; `tracked_share` of all frames, `n_untracked` "
-        "frames not tracked, `n_no_person` of them without a person; `std/median/p95` over "
-        "the visible marker errors, `frame_std` over per-frame means; shares in [0, 1].",
-        "",
-        _md_table(t["per_sequence"]),
-        "",
-    ]
-    short = sorted(
-        {
-            f"{name} ({s.get('n_frames')} frames)"
-            for g in d["groups"].values()
-            for name, s in g["sequences"].items()
-            if s.get("short")
-        }
-    )
-    if short:
-        parts += [
-            f"Short sequences (fewer than {SHORT_FRAMES} frames at the camera's rate: too "
-            "short to judge a tracker on alone; they count in COMBINED): " + ", ".join(short) + ".",
-            "",
-        ]
-    if "ablation" in t:
-        parts += ["## Ablation (Fig. 5), mean marker error, mm", ""]
-        ab = d["ablation"]
-        if ab.get("excluded_sequences"):
-            parts += [
-                "COMBINED over "
-                + (", ".join(ab["combined_sequences"]) or "no sequence")
-                + " (the sequences every mode has; left out: "
-                + ", ".join(ab["excluded_sequences"])
-                + ").",
-                "",
-            ]
-        parts += [_md_table(t["ablation"]), ""]
-    parts += [
-        "## Run time per stage (Table 1), ms",
-        "",
-        "Over every frame after the first of each sequence (the first would carry the"
-        " one-off compilation of the numeric kernels).",
-        "",
-        _md_table(t["timing"]),
-        "",
-    ]
-    parts += ["## Per joint, mean error, mm", "", _md_table(t["per_joint"]), ""]
-    ec = d.get("extrema_cost")
-    if ec:
-        parts += [
-            "## Extrema cost per n (Fig. 3)",
-            "",
-            f"Sequence `{ec.get('sequence')}`, {len(ec.get('frames', []))} frames; restart "
-            f"visits / incremental visits = {_fmt(ec.get('visits_ratio'))}.",
-            "",
-        ]
-    if figs:
-        parts += ["## Figures", ""]
-        parts += [f"- [{label}]({rel})" for label, rel in figs.items()]
-        parts += [""]
-    parts += ["## Inputs", ""]
-    parts += [
-        f"- `{i['path']}` ({i['mode']}/{i['resolution']}) sha256 `{i['sha256']}`"
-        for i in d["inputs"]
-    ]
-    parts += [""]
-    return "\n".join(parts)
-
-
-# ---------------------------------------------------------------------------------------
-# Fig. 3 data
-
-
-def bench_extrema(
-    sequence_path: str | Path,
-    params: TrackerParams | None = None,
-    *,
-    frames: int = 10,
-    repeats: int = 3,
-    command: str | None = None,
-    config: Mapping[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Nodes visited and time for the n-th extremum over frames of a sequence (Fig. 3).
-
-    ``frames`` frames evenly spaced over the sequence are prepared as the tracker does
-    (``params.prep`` at ``params.resolution``) and measured with
-    :func:`~posetrack.tracking.extrema_bench.extrema_cost_per_n`; frames with fewer than
-    ``params.min_points`` points are skipped.  The per-n numbers are means over the
-    frames that reach that n.
-
-    Returns
-    -------
-    dict
-        ``n``, ``incremental_visits``, ``restart_visits`` (mean nodes settled),
-        ``incremental_ms``, ``restart_ms`` (mean of the per-frame median times, ms),
-        ``visits_ratio``, ``frames`` (indices measured), ``per_frame`` (the raw
-        :class:`~posetrack.tracking.extrema_bench.ExtremaCost` dicts), ``sequence``,
-        ``sequence_file``, ``resolution``, ``provenance``.
-    """
-    prm = params if params is not None else TrackerParams()
-    if frames < 1:
-        raise ValueError(f"frames must be >= 1, got {frames}")
-    prep = dataclasses.replace(prm.prep, resolution=prm.resolution)
-    per_frame: list[dict[str, Any]] = []
-    used: list[int] = []
-    with SequenceReader(sequence_path) as reader:
-        seq = reader.sequence
-        f = reader.n_frames
-        picks = np.unique(np.linspace(0, f - 1, min(f, frames)).round().astype(np.int64))
-        for k in picks:
-            fr = prepare(reader.read_frame(int(k)), seq.background_m, seq.camera, prep)
-            if fr.n_points < max(prm.min_points, 2):
-                continue
-            cost = extrema_cost_per_n(
-                fr.cloud_w, fr.pixel_index, fr.mask.shape, prm.extrema, repeats=repeats
-            )
-            per_frame.append(dict(cost))
-            used.append(int(k))
-    n_max = max((len(c["n"]) for c in per_frame), default=0)
-
-    def mean_at(key: str) -> list[float]:
-        out = []
-        for i in range(n_max):
-            vals = [float(c[key][i]) for c in per_frame if len(c[key]) > i]
-            out.append(float(np.mean(vals)))
-        return out
-
-    inc, rst = mean_at("incremental_visits"), mean_at("restart_visits")
-    return {
-        "kind": "posetrack-extrema-cost",
-        "sequence": seq.name,
-        "sequence_file": str(sequence_path),
-        "resolution": prm.resolution,
-        "frames": used,
-        "n": list(range(1, n_max + 1)),
-        "incremental_visits": inc,
-        "restart_visits": rst,
-        "incremental_ms": mean_at("incremental_ms"),
-        "restart_ms": mean_at("restart_ms"),
-        "visits_ratio": (sum(rst) / sum(inc)) if sum(inc) > 0 else None,
-        "same_extrema": all(bool(c["same_extrema"]) for c in per_frame),
-        "per_frame": per_frame,
-        "provenance": make_provenance(
-            command=command, config=dict(config or {}), inputs=[sequence_path]
-        ),
-    }
-
-
-def read_extrema_cost(path: str | Path) -> dict[str, Any]:
+def read_extrema_cost(path: str | Path) -> Mapping[str, Any]:
     """Read a ``posetrack bench-extrema`` JSON file (:class:`EvaluationError` if bad)."""
     p = Path(path)
     try:

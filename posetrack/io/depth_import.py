@@ -24,6 +24,7 @@ Depth values become metres as ``value / 1000`` in float32 (1234 mm → 1.234 m).
 from __future__ import annotations
 
 import csv
+import functools
 import hashlib
 import io
 import itertools
@@ -41,7 +42,7 @@ from numpy.typing import NDArray
 from PIL import Image
 
 from posetrack.camera import Camera, DepthKind
-from posetrack.errors import ConfigError, InputFileError
+from posetrack.errors import ConfigError, DepthImportError
 from posetrack.io.files import not_a_file
 from posetrack.io.sequence import (
     Sequence,
@@ -77,14 +78,6 @@ _IHDR_END = 29  # signature (8), IHDR length and type (8), IHDR data (13)
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the IEND chunk: length, type, CRC
 _COLOUR_TYPES = {0: "grayscale", 2: "RGB", 3: "palette", 4: "grayscale+alpha", 6: "RGBA"}
 _NUMBER = re.compile(r"\d+")
-
-
-class DepthImportError(InputFileError):
-    """An input of ``posetrack import`` is unreadable or inconsistent.
-
-    A depth PNG (not a PNG, not 16-bit grayscale, another size), the intrinsics JSON
-    (missing or bad keys) or the marker CSV (a bad line, located by line number).
-    """
 
 
 @dataclass(frozen=True)
@@ -299,6 +292,7 @@ _REQUIRED = ("fx", "fy", "cx", "cy", "width", "height")
 _ALIASES = {"ppx": "cx", "ppy": "cy"}
 _OPTIONAL = ("fps", "depth_kind", "camera_name")
 _IGNORED = ("model", "coeffs")  # RealSense distortion description; not applied
+_NUMBERS = ("fx", "fy", "cx", "cy", "fps", "width", "height")
 
 
 def read_intrinsics(
@@ -325,6 +319,32 @@ def read_intrinsics(
         ranges).
     """
     p = Path(path)
+    vals = _intrinsic_values(p, _read_json_object(p))
+    kind = depth_kind if depth_kind is not None else vals.get("depth_kind", "z")
+    if not isinstance(kind, str):
+        raise DepthImportError(p, f'\'depth_kind\' must be "z" or "radial", got {_short(kind)}')
+    name = vals.get("camera_name", "custom")
+    if not isinstance(name, str):
+        raise DepthImportError(p, f"'camera_name' must be a string, got {_short(name)}")
+    number = cast(dict[str, float], {k: v for k, v in vals.items() if k in _NUMBERS})
+    try:
+        return Camera(
+            width=int(number["width"]),
+            height=int(number["height"]),
+            fx=float(number["fx"]),
+            fy=float(number["fy"]),
+            cx=float(number["cx"]),
+            cy=float(number["cy"]),
+            fps=float(fps if fps is not None else number.get("fps", 30.0)),
+            depth_kind=cast(DepthKind, kind),
+            name=name,
+        )
+    except ConfigError as exc:
+        raise DepthImportError(p, str(exc)) from exc
+
+
+def _read_json_object(p: Path) -> dict[str, object]:
+    """The JSON object of an intrinsics file (UTF-8, no key twice)."""
     problem = not_a_file(p, "intrinsics file")
     if problem:
         raise DepthImportError(p, problem)
@@ -335,18 +355,21 @@ def read_intrinsics(
     except UnicodeDecodeError as exc:
         raise DepthImportError(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
     try:
-        doc = json.loads(text, object_pairs_hook=_no_duplicate_keys)
+        doc = json.loads(text, object_pairs_hook=functools.partial(_no_duplicate_keys, p))
     except json.JSONDecodeError as exc:
         raise DepthImportError(
             p, f"not valid JSON ({exc.msg} at column {exc.colno})", line=exc.lineno
         ) from exc
-    except _DuplicateKeyError as exc:
-        raise DepthImportError(p, f"key '{exc.key}' is given twice") from exc
     except RecursionError as exc:
         raise DepthImportError(p, "not valid JSON (nested too deeply)") from exc
     if not isinstance(doc, dict):
         raise DepthImportError(p, "intrinsics must be a JSON object")
-    items: list[tuple[str, Any]] = []
+    return doc
+
+
+def _intrinsic_values(p: Path, doc: dict[str, object]) -> dict[str, object]:
+    """The known keys (aliases resolved, the ``intrinsics`` object merged), types checked."""
+    items: list[tuple[str, object]] = []
     for key, value in doc.items():
         if key == "intrinsics":
             if not isinstance(value, dict):
@@ -354,7 +377,7 @@ def read_intrinsics(
             items.extend(value.items())
         else:
             items.append((key, value))
-    vals: dict[str, Any] = {}
+    vals: dict[str, object] = {}
     known = (*_REQUIRED, *_OPTIONAL, *_ALIASES, *_IGNORED)
     for key, value in items:
         if key in _IGNORED:
@@ -368,7 +391,7 @@ def read_intrinsics(
     missing = [k for k in _REQUIRED if k not in vals]
     if missing:
         raise DepthImportError(p, "missing key " + ", ".join(f"'{k}'" for k in missing))
-    for key in ("fx", "fy", "cx", "cy", "fps", "width", "height"):
+    for key in _NUMBERS:
         if key not in vals:
             continue
         v = vals[key]
@@ -376,40 +399,15 @@ def read_intrinsics(
             raise DepthImportError(p, f"'{key}' must be a finite number, got {_short(v)}")
         if key in ("width", "height") and v != int(v):
             raise DepthImportError(p, f"'{key}' must be an integer, got {v!r}")
-    kind = depth_kind if depth_kind is not None else vals.get("depth_kind", "z")
-    if not isinstance(kind, str):
-        raise DepthImportError(p, f'\'depth_kind\' must be "z" or "radial", got {_short(kind)}')
-    name = vals.get("camera_name", "custom")
-    if not isinstance(name, str):
-        raise DepthImportError(p, f"'camera_name' must be a string, got {_short(name)}")
-    try:
-        return Camera(
-            width=int(vals["width"]),
-            height=int(vals["height"]),
-            fx=float(vals["fx"]),
-            fy=float(vals["fy"]),
-            cx=float(vals["cx"]),
-            cy=float(vals["cy"]),
-            fps=float(fps if fps is not None else vals.get("fps", 30.0)),
-            depth_kind=cast(DepthKind, kind),
-            name=name,
-        )
-    except ConfigError as exc:
-        raise DepthImportError(p, str(exc)) from exc
+    return vals
 
 
-class _DuplicateKeyError(ValueError):
-    def __init__(self, key: str) -> None:
-        super().__init__(key)
-        self.key = key
-
-
-def _no_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+def _no_duplicate_keys(path: Path, pairs: list[tuple[str, object]]) -> dict[str, object]:
     """``json.loads`` hook: a key given twice in one object is an error (JSON keeps the last)."""
-    out: dict[str, Any] = {}
+    out: dict[str, object] = {}
     for key, value in pairs:
         if key in out:
-            raise _DuplicateKeyError(key)
+            raise DepthImportError(path, f"key '{key}' is given twice")
         out[key] = value
     return out
 
@@ -481,59 +479,93 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
         if columns is None:
             columns = _csv_header(p, line_no, fields)
             continue
-        if len(fields) != len(columns):
-            raise DepthImportError(
-                p, f"{len(fields)} fields, expected {len(columns)}", line=line_no
-            )
-        get = {c: fields[i].strip() for c, i in columns.items()}
-        frame = _csv_int(p, line_no, "frame", get["frame"])
-        if frame not in row_of_frame:
-            raise DepthImportError(p, f"frame {frame} is not among the depth frames", line=line_no)
-        marker = get["marker"]
-        if not marker:
-            raise DepthImportError(p, "empty marker name", line=line_no)
-        visible = _csv_bool(p, line_no, get.get("visible", "1"))
-        xyz = tuple(_csv_float(p, line_no, c, get[c], allow_empty=not visible) for c in "xyz")
-        if visible and not all(math.isfinite(v) for v in xyz):
-            raise DepthImportError(p, "a visible marker needs finite x, y, z", line=line_no)
-        vtx = _csv_int(p, line_no, "vertex", get.get("vertex", "-1"))
-        if vtx < -1:
-            raise DepthImportError(p, f"vertex {vtx} is below -1", line=line_no)
-        if vtx >= n_vertices:
+        row = _marker_row(p, line_no, fields, columns, row_of_frame, n_vertices)
+        if row.marker not in index:
+            index[row.marker] = len(names)
+            names.append(row.marker)
+            vertex.append(row.vertex)
+        j = index[row.marker]
+        if vertex[j] != row.vertex:
             raise DepthImportError(
                 p,
-                f"vertex {vtx} is not a vertex of posetrack's body mesh (0 to {n_vertices - 1})",
+                f"marker '{row.marker}' has vertex {row.vertex} here but {vertex[j]} before",
                 line=line_no,
             )
-        if marker not in index:
-            index[marker] = len(names)
-            names.append(marker)
-            vertex.append(vtx)
-        j = index[marker]
-        if vertex[j] != vtx:
-            raise DepthImportError(
-                p, f"marker '{marker}' has vertex {vtx} here but {vertex[j]} before", line=line_no
-            )
-        k = row_of_frame[frame]
+        k = row_of_frame[row.frame]
         if (k, j) in seen:
             raise DepthImportError(
                 p,
-                f"marker '{marker}' in frame {frame} again (first on line {seen[(k, j)]})",
+                f"marker '{row.marker}' in frame {row.frame} again (first on line {seen[(k, j)]})",
                 line=line_no,
             )
         seen[(k, j)] = line_no
-        rows.append((k, j, cast(tuple[float, float, float], xyz), visible))
+        rows.append((k, j, row.xyz, row.visible))
     if columns is None:
         raise DepthImportError(p, "empty file (no header line)")
     if not rows:
         raise DepthImportError(p, "no marker rows")
-    n, m = len(frame_numbers), len(names)
+    return _marker_track(len(frame_numbers), names, vertex, rows)
+
+
+def _marker_track(
+    n: int,
+    names: list[str],
+    vertex: list[int],
+    rows: list[tuple[int, int, tuple[float, float, float], bool]],
+) -> MarkerTrack:
+    """The (frame, marker) rows as arrays: NaN and not visible where a row is missing."""
+    m = len(names)
     pos = np.full((n, m, 3), np.nan, dtype=np.float64)
     vis = np.zeros((n, m), dtype=np.bool_)
     for k, j, xyz, visible in rows:
         pos[k, j] = xyz
         vis[k, j] = visible
     return MarkerTrack(tuple(names), pos, vis, np.asarray(vertex, dtype=np.int64))
+
+
+@dataclass(frozen=True)
+class _MarkerRow:
+    """One row of a marker CSV, checked on its own."""
+
+    frame: int
+    marker: str
+    xyz: tuple[float, float, float]
+    visible: bool
+    vertex: int
+
+
+def _marker_row(
+    p: Path,
+    line_no: int,
+    fields: list[str],
+    columns: dict[str, int],
+    row_of_frame: dict[int, int],
+    n_vertices: int,
+) -> _MarkerRow:
+    """The values of a row: its field count, a depth frame, a name, x y z, the vertex."""
+    if len(fields) != len(columns):
+        raise DepthImportError(p, f"{len(fields)} fields, expected {len(columns)}", line=line_no)
+    get = {c: fields[i].strip() for c, i in columns.items()}
+    frame = _csv_int(p, line_no, "frame", get["frame"])
+    if frame not in row_of_frame:
+        raise DepthImportError(p, f"frame {frame} is not among the depth frames", line=line_no)
+    marker = get["marker"]
+    if not marker:
+        raise DepthImportError(p, "empty marker name", line=line_no)
+    visible = _csv_bool(p, line_no, get.get("visible", "1"))
+    x, y, z = (_csv_float(p, line_no, c, get[c], allow_empty=not visible) for c in "xyz")
+    if visible and not all(math.isfinite(v) for v in (x, y, z)):
+        raise DepthImportError(p, "a visible marker needs finite x, y, z", line=line_no)
+    vtx = _csv_int(p, line_no, "vertex", get.get("vertex", "-1"))
+    if vtx < -1:
+        raise DepthImportError(p, f"vertex {vtx} is below -1", line=line_no)
+    if vtx >= n_vertices:
+        raise DepthImportError(
+            p,
+            f"vertex {vtx} is not a vertex of posetrack's body mesh (0 to {n_vertices - 1})",
+            line=line_no,
+        )
+    return _MarkerRow(frame, marker, (x, y, z), visible, vtx)
 
 
 def _csv_lines(path: Path, text: str) -> list[tuple[int, list[str]]]:
@@ -681,12 +713,65 @@ def import_depth_folder(
         frames = [f for f in frames if f.path.resolve() != bg_file.resolve()]
         if not frames:
             raise DepthImportError(root, f"no files matching {prm.pattern!r} but the background")
+    _check_frame_headers(frames, camera, intr)
+    numbers = [f.number for f in frames]
+    markers = read_marker_csv(markers_path, numbers) if markers_path is not None else None
+    background, n_bg = _background(bg_file, frames, prm, camera, intr)
+    name = prm.name if prm.name is not None else (root.resolve().name or "sequence")
+    settings = _import_settings(
+        root, intr, bg_file, n_bg, markers_path, camera=camera, name=name, params=prm
+    )
+    inputs = [intr, *([bg_file] if bg_file is not None else [])]
+    if markers_path is not None:
+        inputs.append(Path(markers_path))
+    header_seq = _header(name, camera, background, root, numbers, settings, markers)
+    # the frames are hashed as they are read, and the provenance (which records the
+    # hashes) is set once all frames are in
+    with SequenceWriter(out_path, header_seq) as writer:
+        frames_record = _write_frames(writer, frames, root, progress)
+        prov = make_provenance(
+            command=command, config=settings, inputs=inputs, extra={"frames": frames_record}
+        )
+        writer.set_provenance(prov)
+    return replace(header_seq, provenance=prov)
+
+
+def _header(
+    name: str,
+    camera: Camera,
+    background: NDArray[np.float32],
+    root: Path,
+    numbers: list[int],
+    settings: dict[str, object],
+    markers: MarkerTrack | None,
+) -> Sequence:
+    """The imported sequence without its frames and provenance."""
+    return Sequence(
+        name=name,
+        camera=camera,
+        depth_m=None,
+        background_m=background,
+        frame_times_s=np.arange(len(numbers), dtype=np.float64) / camera.fps,
+        source_files=(str(root),),
+        source_frame=np.asarray(numbers, dtype=np.int64),
+        origin="imported",
+        synth_config=settings,
+        provenance={},  # set once the frames are read and hashed
+        markers_cam=None if markers is None else markers.positions_cam,
+        marker_visible=None if markers is None else markers.visible,
+        marker_vertex=None if markers is None else markers.vertex,
+        marker_names=None if markers is None else markers.names,
+    )
+
+
+def _check_frame_headers(frames: list[FrameFile], camera: Camera, intrinsics: Path) -> None:
+    """Every frame a 16-bit grayscale PNG, the first of the intrinsics' size, all alike."""
     first: tuple[int, int, int, str] | None = None
     for f in frames:
         header = png_header(f.path)
         _require_16bit_gray(f.path, header)
         if first is None:
-            _check_frame_size(f.path, header, camera, intr)
+            _check_frame_size(f.path, header, camera, intrinsics)
             first = header
         elif header[:2] != first[:2]:
             raise DepthImportError(
@@ -694,30 +779,45 @@ def import_depth_folder(
                 f"frame size {header[0]}x{header[1]} differs from {first[0]}x{first[1]} of "
                 f"{frames[0].path.name}",
             )
-    n = len(frames)
-    numbers = [f.number for f in frames]
-    markers = read_marker_csv(markers_path, numbers) if markers_path is not None else None
 
+
+def _background(
+    bg_file: Path | None,
+    frames: list[FrameFile],
+    prm: ImportParams,
+    camera: Camera,
+    intrinsics: Path,
+) -> tuple[NDArray[np.float32], int | None]:
+    """The background, metres, and the number of frames it is the maximum of (or None)."""
     if bg_file is not None:
         header = png_header(bg_file)
         _require_16bit_gray(bg_file, header)
-        _check_frame_size(bg_file, header, camera, intr)
-        background = _to_metres(read_depth_png(bg_file))
-        n_bg = None
-    else:
-        n_bg = min(prm.background_frames, n)
-        bg_raw = np.zeros(camera.shape, dtype=np.uint16)
-        for f in frames[:n_bg]:
-            np.maximum(bg_raw, read_depth_png(f.path), out=bg_raw)
-        background = _to_metres(bg_raw)
-    name = prm.name if prm.name is not None else (root.resolve().name or "sequence")
+        _check_frame_size(bg_file, header, camera, intrinsics)
+        return _to_metres(read_depth_png(bg_file)), None
+    n_bg = min(prm.background_frames, len(frames))
+    bg_raw = np.zeros(camera.shape, dtype=np.uint16)
+    for f in frames[:n_bg]:
+        np.maximum(bg_raw, read_depth_png(f.path), out=bg_raw)
+    return _to_metres(bg_raw), n_bg
 
-    # the import settings, resolved (stored as the sequence's synth_config)
-    settings: dict[str, Any] = {
+
+def _import_settings(
+    root: Path,
+    intrinsics: Path,
+    bg_file: Path | None,
+    n_bg: int | None,
+    markers_path: str | Path | None,
+    *,
+    camera: Camera,
+    name: str,
+    params: ImportParams,
+) -> dict[str, object]:
+    """The import settings, resolved (stored as the sequence's ``synth_config``)."""
+    return {
         "importer": "posetrack import",
         "folder": str(root),
-        "pattern": prm.pattern,
-        "intrinsics": str(intr),
+        "pattern": params.pattern,
+        "intrinsics": str(intrinsics),
         "background": (
             {"method": "file", "file": str(bg_file)}
             if bg_file is not None
@@ -728,49 +828,29 @@ def import_depth_folder(
         "fps": camera.fps,
         "depth_kind": camera.depth_kind,
         "name": name,
-        "params": asdict(prm),
+        "params": asdict(params),
     }
-    inputs = [intr, *([bg_file] if bg_file is not None else [])]
-    if markers_path is not None:
-        inputs.append(Path(markers_path))
-    header_seq = Sequence(
-        name=name,
-        camera=camera,
-        depth_m=None,
-        background_m=background,
-        frame_times_s=np.arange(n, dtype=np.float64) / camera.fps,
-        source_files=(str(root),),
-        source_frame=np.asarray(numbers, dtype=np.int64),
-        origin="imported",
-        synth_config=settings,
-        provenance={},  # set below, once the frames are read and hashed
-        markers_cam=None if markers is None else markers.positions_cam,
-        marker_visible=None if markers is None else markers.visible,
-        marker_vertex=None if markers is None else markers.vertex,
-        marker_names=None if markers is None else markers.names,
-    )
-    # the frames are hashed as they are read, and the provenance (which records the
-    # hashes) is set once all frames are in
+
+
+def _write_frames(
+    writer: SequenceWriter, frames: list[FrameFile], root: Path, progress: Progress | None
+) -> dict[str, object]:
+    """Decode and write every frame; the provenance's record of them (with their hash)."""
     digest = hashlib.sha256()
-    with SequenceWriter(out_path, header_seq) as writer:
-        for k, f in enumerate(frames):
-            data = _read_bytes(f.path)
-            digest.update(f"{f.path.name} {hashlib.sha256(data).hexdigest()}\n".encode())
-            writer.write_depth(k, _to_metres(_decode_png(f.path, data)))
-            report(progress, "import depth frames", k + 1, n)
-        frames_record = {
-            "folder": str(root),
-            "count": n,
-            "first": frames[0].path.name,
-            "last": frames[-1].path.name,
-            "sha256": digest.hexdigest(),
-            "sha256_of": "the lines '<file name> <sha256 of the file>\\n' in frame order",
-        }
-        prov = make_provenance(
-            command=command, config=settings, inputs=inputs, extra={"frames": frames_record}
-        )
-        writer.set_provenance(prov)
-    return replace(header_seq, provenance=prov)
+    n = len(frames)
+    for k, f in enumerate(frames):
+        data = _read_bytes(f.path)
+        digest.update(f"{f.path.name} {hashlib.sha256(data).hexdigest()}\n".encode())
+        writer.write_depth(k, _to_metres(_decode_png(f.path, data)))
+        report(progress, "import depth frames", k + 1, n)
+    return {
+        "folder": str(root),
+        "count": n,
+        "first": frames[0].path.name,
+        "last": frames[-1].path.name,
+        "sha256": digest.hexdigest(),
+        "sha256_of": "the lines '<file name> <sha256 of the file>\\n' in frame order",
+    }
 
 
 def _read_bytes(path: Path) -> bytes:

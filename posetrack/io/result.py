@@ -35,9 +35,22 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posetrack.body.skeleton import JOINT_NAMES, N_DOF, N_JOINTS, dof_names
-from posetrack.errors import InputFileError
+from posetrack.errors import ResultError
 from posetrack.io.atomic import atomic_path, output_error, remove_stale_temp_files, temp_prefix
-from posetrack.io.files import not_a_file
+from posetrack.io.schema import (
+    CheckedFile,
+    Dim,
+    Layout,
+    OpenGroup,
+    attribute,
+    damaged_as,
+    dataset,
+    file_error,
+    first_bad_value,
+    first_true,
+    open_h5,
+    validate,
+)
 from posetrack.provenance import file_sha256
 
 FloatArray = NDArray[np.float64]
@@ -46,6 +59,7 @@ __all__ = [
     "MAX_ABS_VALUE",
     "MODES",
     "RESOLUTIONS",
+    "RESULT_LAYOUT",
     "STAGES",
     "ResultError",
     "SequenceLocation",
@@ -68,11 +82,48 @@ RESOLUTIONS = ("full", "half")
 MAX_ABS_VALUE = 1e6
 
 _SHA256 = re.compile(r"[0-9a-f]{64}")
-_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
+_NUMBERS = ("number",)
+_ANY = ("bool", "number")
 
-
-class ResultError(InputFileError):
-    """A tracking-result file is missing, malformed or of an unknown schema."""
+#: The result file, as data (``datasets/FORMAT.md``, "Tracking result").  Readers accept
+#: numbers of any dtype where the tracker writes float64 (``accept``).
+RESULT_LAYOUT = Layout(
+    kind=KIND,
+    title="posetrack tracking result",
+    schema_version=SCHEMA_VERSION,
+    dims=(Dim("F", "frames"), Dim("M", "markers", minimum=0), Dim("E", "extrema", minimum=5)),
+    open_groups=(OpenGroup("extra", accept=_ANY),),
+    plain_text=True,
+    json_constants=False,
+    fields=(
+        attribute("kind", "str"),
+        attribute("schema_version", "int"),
+        attribute("sequence_name", "str"),
+        attribute("sequence_file", "str"),
+        attribute("sequence_file_rel", "str", required=False),
+        attribute("sequence_sha256", "str", required=False),
+        attribute("mode", "str"),
+        attribute("resolution", "str"),
+        attribute("joint_names", "JSON list", read=False),
+        attribute("dof_names", "JSON list", read=False),
+        attribute("config", "JSON object"),
+        attribute("provenance", "JSON object"),
+        attribute("frames", "str", read=False),
+        # theta fixes F
+        dataset("theta", ("F", N_DOF), "float64", accept=_NUMBERS, unit="m, rad"),
+        dataset("joints", ("F", N_JOINTS, 3), "float64", accept=_NUMBERS, unit="m"),
+        dataset("markers", ("F", "M", 3), "float64", accept=_NUMBERS, unit="m"),
+        dataset("winner", ("F",), "int8", accept=("integer",)),
+        dataset("tracked", ("F",), "bool", accept=("bool", "integer")),
+        dataset("vote", ("F", 2), "float64", accept=_NUMBERS, unit="m"),
+        dataset("extrema", ("F", "E", 3), "float64", accept=_NUMBERS, unit="m"),
+        dataset("timing_ms", ("F", len(STAGES)), "float64", accept=_NUMBERS, unit="ms"),
+        dataset("extra/n_points", ("F",), "int64", required=False, accept=("integer",)),
+        dataset("extra/heading_rad", ("F",), "float64", required=False, accept=_ANY, unit="rad"),
+        dataset("extra/cloud_scale", ("F",), "float64", required=False, accept=_ANY),
+        dataset("extra/localopt_iterations", ("F",), "int64", required=False, accept=_ANY),
+    ),
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -282,91 +333,6 @@ def write_result(res: TrackResult, path: str | Path, *, overwrite: bool = True) 
 # reading
 
 
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text or type(exc).__name__
-
-
-def _attr_str(h5: h5py.File, p: Path, name: str, *, required: bool = True) -> str | None:
-    if name not in h5.attrs:
-        if required:
-            raise ResultError(p, f"missing attribute '{name}'")
-        return None
-    v = h5.attrs[name]
-    if isinstance(v, bytes | np.bytes_):
-        try:
-            v = bytes(v).decode("utf-8")
-        except UnicodeDecodeError:
-            raise ResultError(p, f"attribute '{name}' is not UTF-8 text") from None
-    if not isinstance(v, str):
-        raise ResultError(p, f"attribute '{name}' is not a string")
-    try:
-        v.encode("utf-8")
-    except UnicodeEncodeError:
-        raise ResultError(p, f"attribute '{name}' is not UTF-8 text") from None
-    if _CONTROL.search(v):
-        raise ResultError(p, f"attribute '{name}' holds control characters")
-    return str(v)
-
-
-def _reject_constant(name: str) -> float:
-    raise ValueError(f"{name} is not a number")
-
-
-def _attr_json(h5: h5py.File, p: Path, name: str) -> dict[str, Any]:
-    text = _attr_str(h5, p, name)
-    assert text is not None
-    try:
-        value = json.loads(text, parse_constant=_reject_constant)
-    except (ValueError, RecursionError) as exc:
-        raise ResultError(p, f"attribute '{name}' is not valid JSON ({_one_line(exc)})") from None
-    if not isinstance(value, dict):
-        raise ResultError(p, f"attribute '{name}' is not a JSON object")
-    return value
-
-
-def _ds(
-    h5: h5py.Group,
-    p: Path,
-    name: str,
-    shape: tuple[int | None, ...],
-    kinds: str = "fiu",
-) -> NDArray[Any]:
-    if name not in h5:
-        raise ResultError(p, f"missing dataset '{name}'")
-    d = h5[name]
-    if not isinstance(d, h5py.Dataset):
-        raise ResultError(p, f"'{name}' is not a dataset")
-    if len(d.shape) != len(shape) or any(
-        w is not None and g != w for g, w in zip(d.shape, shape, strict=True)
-    ):
-        raise ResultError(p, f"dataset '{name}' has shape {d.shape}, expected {shape}")
-    if d.dtype.kind not in kinds:
-        raise ResultError(p, f"dataset '{name}' has dtype {d.dtype}, expected numbers")
-    try:
-        out: NDArray[Any] = np.asarray(d[()])
-    except (OSError, ValueError, TypeError, RuntimeError) as exc:
-        raise ResultError(p, f"dataset '{name}' cannot be read ({_one_line(exc)})") from None
-    return out
-
-
-def _check_values(
-    p: Path, name: str, a: FloatArray, tracked: NDArray[np.bool_], *, nan_in_tracked: bool
-) -> None:
-    """No inf, nothing beyond MAX_ABS_VALUE; NaN in tracked frames only if allowed."""
-    flat = a.reshape(a.shape[0], -1)
-    with np.errstate(invalid="ignore"):
-        bad = np.isinf(flat) | (np.abs(np.nan_to_num(flat)) > MAX_ABS_VALUE)
-    if bad.any():
-        k = int(np.flatnonzero(bad.any(axis=1))[0])
-        raise ResultError(p, f"dataset '{name}' holds an infinite or absurd value", frame=k)
-    if not nan_in_tracked:
-        nan = np.isnan(flat).any(axis=1) & tracked
-        if nan.any():
-            k = int(np.flatnonzero(nan)[0])
-            raise ResultError(p, f"dataset '{name}' holds NaN in a tracked frame", frame=k)
-
-
 def read_result(path: str | Path) -> TrackResult:
     """Read and validate a result file.
 
@@ -377,130 +343,111 @@ def read_result(path: str | Path) -> TrackResult:
         one, on any problem (module docstring).
     """
     p = Path(path)
-    problem = not_a_file(p, "result file")
-    if problem:
-        raise ResultError(p, problem)
-    try:
-        h5 = h5py.File(p, "r")
-    except OSError as exc:
-        raise ResultError(p, f"not a readable HDF5 file ({_one_line(exc)})") from exc
-    try:
-        with h5:
-            return _read(h5, p)
-    except ResultError:
-        raise
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError, AttributeError) as exc:
-        raise ResultError(p, f"damaged file ({_one_line(exc)})") from None
+    with open_h5(p, "result file", ResultError) as h5, damaged_as(ResultError, p):
+        return _read(validate(h5, RESULT_LAYOUT, file_error(ResultError, p)), p)
 
 
-def _read(h5: h5py.File, p: Path) -> TrackResult:
-    if _attr_str(h5, p, "kind", required=False) != KIND:
-        raise ResultError(p, "not a posetrack tracking result (attribute 'kind')")
-    ver = h5.attrs.get("schema_version")
-    if isinstance(ver, bool | np.bool_) or not isinstance(ver, int | np.integer):
-        shown = " ".join(repr(ver).split())
-        shown = shown if len(shown) <= 40 else shown[:37] + "..."
-        raise ResultError(p, f"attribute 'schema_version' is {shown}, not an integer")
-    if int(ver) != SCHEMA_VERSION:
-        raise ResultError(p, f"schema_version {int(ver)} not supported")
-    name = _attr_str(h5, p, "sequence_name")
-    seq_file = _attr_str(h5, p, "sequence_file")
-    mode = _attr_str(h5, p, "mode")
-    resolution = _attr_str(h5, p, "resolution")
-    assert name is not None and seq_file is not None
+def _read(chk: CheckedFile, p: Path) -> TrackResult:
+    mode, resolution = chk.text("mode"), chk.text("resolution")
     if mode not in MODES:
         raise ResultError(p, f"attribute 'mode' is {mode!r}, not one of {', '.join(MODES)}")
     if resolution not in RESOLUTIONS:
         raise ResultError(
             p, f"attribute 'resolution' is {resolution!r}, not one of {', '.join(RESOLUTIONS)}"
         )
-    rel = _attr_str(h5, p, "sequence_file_rel", required=False)
-    sha = _attr_str(h5, p, "sequence_sha256", required=False)
+    sha = chk.text("sequence_sha256") if chk.has("sequence_sha256") else None
     if sha is not None and not _SHA256.fullmatch(sha):
         raise ResultError(p, "attribute 'sequence_sha256' is not a SHA-256 (64 hex digits)")
-    config = _attr_json(h5, p, "config")
-    provenance = _attr_json(h5, p, "provenance")
+    arrays = {name: chk.array(name).astype(np.float64) for name in _FLOAT_DATASETS}
+    tracked, winner = _tracked_and_winner(p, chk.array("tracked"), chk.array("winner"))
+    for name, nan_in_tracked in _FLOAT_DATASETS.items():
+        _check_values(p, name, arrays[name], tracked, nan_in_tracked=nan_in_tracked)
+    _check_timing_and_markers(p, arrays["timing_ms"], arrays["markers"], tracked)
+    extra = chk.group("extra")
+    if "n_points" in extra and (extra["n_points"] < 0).any():
+        raise ResultError(p, "dataset 'extra/n_points' holds a negative count")
+    return TrackResult(
+        sequence_name=chk.text("sequence_name"),
+        sequence_file=chk.text("sequence_file"),
+        mode=mode,
+        resolution=resolution,
+        theta=arrays["theta"],
+        joints_cam=arrays["joints"],
+        markers_cam=arrays["markers"],
+        winner=winner,
+        vote_m=arrays["vote"],
+        extrema_cam=arrays["extrema"],
+        tracked=tracked,
+        timing_ms=arrays["timing_ms"],
+        extra=extra,
+        config=chk.json_object("config"),
+        provenance=chk.json_object("provenance"),
+        sequence_sha256=sha,
+        sequence_file_rel=(chk.text("sequence_file_rel") if chk.has("sequence_file_rel") else None),
+    )
 
-    theta = _ds(h5, p, "theta", (None, N_DOF)).astype(np.float64)
-    f = theta.shape[0]
-    if f == 0:
-        raise ResultError(p, "dataset 'theta' holds no frames")
-    joints = _ds(h5, p, "joints", (f, N_JOINTS, 3)).astype(np.float64)
-    markers = _ds(h5, p, "markers", (f, None, 3)).astype(np.float64)
-    winner_raw = _ds(h5, p, "winner", (f,), "iu")
-    tracked_raw = _ds(h5, p, "tracked", (f,), "biu")
-    vote = _ds(h5, p, "vote", (f, 2)).astype(np.float64)
-    extrema = _ds(h5, p, "extrema", (f, None, 3)).astype(np.float64)
-    timing = _ds(h5, p, "timing_ms", (f, len(STAGES))).astype(np.float64)
-    if extrema.shape[1] < 5:
-        raise ResultError(p, f"dataset 'extrema' has shape {extrema.shape}, expected ({f}, >=5, 3)")
 
-    if not np.isin(tracked_raw, (0, 1)).all():
-        k = int(np.flatnonzero(~np.isin(tracked_raw, (0, 1)))[0])
-        raise ResultError(p, "dataset 'tracked' holds a value other than true/false", frame=k)
-    tracked = tracked_raw.astype(bool)
-    if not np.isin(winner_raw, (-1, 0, 1)).all():
-        k = int(np.flatnonzero(~np.isin(winner_raw, (-1, 0, 1)))[0])
-        raise ResultError(p, "dataset 'winner' holds a value other than -1, 0, 1", frame=k)
-    winner = winner_raw.astype(np.int8)
-    clash = (winner == -1) == tracked
-    if clash.any():
-        k = int(np.flatnonzero(clash)[0])
+# the float datasets, and whether a tracked frame may hold NaN in them
+_FLOAT_DATASETS = {
+    "theta": False,
+    "joints": False,
+    "markers": True,
+    "vote": True,
+    "extrema": True,
+    "timing_ms": False,
+}
+
+
+def _tracked_and_winner(
+    p: Path, tracked_raw: NDArray[Any], winner_raw: NDArray[Any]
+) -> tuple[NDArray[np.bool_], NDArray[np.int8]]:
+    """``tracked`` (0 or 1) and ``winner`` (-1, 0, 1), consistent with each other."""
+    at = first_true(~np.isin(tracked_raw, (0, 1)))
+    if at is not None:
+        raise ResultError(p, "dataset 'tracked' holds a value other than true/false", frame=at[0])
+    at = first_true(~np.isin(winner_raw, (-1, 0, 1)))
+    if at is not None:
+        raise ResultError(p, "dataset 'winner' holds a value other than -1, 0, 1", frame=at[0])
+    tracked, winner = tracked_raw.astype(bool), winner_raw.astype(np.int8)
+    at = first_true((winner == -1) == tracked)
+    if at is not None:
+        k = at[0]
         what = "tracked but 'winner' is -1" if tracked[k] else "not tracked but has a winner"
         raise ResultError(p, f"frame {what}", frame=k)
+    return tracked, winner
 
-    _check_values(p, "theta", theta, tracked, nan_in_tracked=False)
-    _check_values(p, "joints", joints, tracked, nan_in_tracked=False)
-    _check_values(p, "markers", markers, tracked, nan_in_tracked=True)
-    _check_values(p, "vote", vote, tracked, nan_in_tracked=True)
-    _check_values(p, "extrema", extrema, tracked, nan_in_tracked=True)
-    _check_values(p, "timing_ms", timing, tracked, nan_in_tracked=False)
-    if np.isnan(timing).any() or (timing < 0).any():
-        k = int(np.flatnonzero((np.isnan(timing) | (timing < 0)).any(axis=1))[0])
-        raise ResultError(p, "dataset 'timing_ms' holds NaN or a negative time", frame=k)
-    # a marker is NaN in every tracked frame (the sequence has no vertex for it) or in none
+
+def _check_values(
+    p: Path, name: str, a: FloatArray, tracked: NDArray[np.bool_], *, nan_in_tracked: bool
+) -> None:
+    """No inf, nothing beyond MAX_ABS_VALUE; NaN in tracked frames only if allowed."""
+    flat = a.reshape(a.shape[0], -1)
+    bad = first_bad_value(flat, max_abs=MAX_ABS_VALUE, allow_nan=True)
+    if bad is not None:
+        raise ResultError(
+            p, f"dataset '{name}' holds an infinite or absurd value", frame=bad.index[0]
+        )
+    if not nan_in_tracked:
+        at = first_true(np.isnan(flat).any(axis=1) & tracked)
+        if at is not None:
+            raise ResultError(p, f"dataset '{name}' holds NaN in a tracked frame", frame=at[0])
+
+
+def _check_timing_and_markers(
+    p: Path, timing: FloatArray, markers: FloatArray, tracked: NDArray[np.bool_]
+) -> None:
+    """Times not negative; a marker NaN in every tracked frame (no vertex for it) or in none."""
+    at = first_true((np.isnan(timing) | (timing < 0)).any(axis=1))
+    if at is not None:
+        raise ResultError(p, "dataset 'timing_ms' holds NaN or a negative time", frame=at[0])
     if markers.shape[1] and tracked.any():
-        nan = np.isnan(markers[tracked]).any(axis=2)  # (T, M)
-        mixed = nan.any(axis=0) & ~nan.all(axis=0)
-        if mixed.any():
-            j = int(np.flatnonzero(mixed)[0])
+        nan = np.asarray(np.isnan(markers[tracked]).any(axis=2))  # (T, M)
+        at = first_true(nan.any(axis=0) & ~nan.all(axis=0))
+        if at is not None:
+            j = at[0]
             k = int(np.flatnonzero(tracked)[np.flatnonzero(nan[:, j])[0]])
             raise ResultError(p, f"dataset 'markers' holds NaN for marker {j} in a tracked frame",
                               frame=k)  # fmt: skip
-
-    extra: dict[str, NDArray[Any]] = {}
-    if "extra" in h5:
-        g = h5["extra"]
-        if not isinstance(g, h5py.Group):
-            raise ResultError(p, "'extra' is not a group")
-        for k_name in g:
-            obj = g[k_name]
-            if not isinstance(obj, h5py.Dataset):
-                raise ResultError(p, f"'extra/{k_name}' is not a dataset")
-            extra[str(k_name)] = _ds(h5, p, f"extra/{k_name}", (None,) * obj.ndim, "biuf")
-    if "n_points" in extra:
-        n_pts = extra["n_points"]
-        if n_pts.shape != (f,) or n_pts.dtype.kind not in "iu" or (n_pts < 0).any():
-            raise ResultError(p, f"dataset 'extra/n_points' must be ({f},) counts >= 0")
-    return TrackResult(
-        sequence_name=name,
-        sequence_file=seq_file,
-        mode=mode,
-        resolution=resolution,
-        theta=theta,
-        joints_cam=joints,
-        markers_cam=markers,
-        winner=winner,
-        vote_m=vote,
-        extrema_cam=extrema,
-        tracked=tracked,
-        timing_ms=timing,
-        extra=extra,
-        config=config,
-        provenance=provenance,
-        sequence_sha256=sha,
-        sequence_file_rel=rel,
-    )
 
 
 # ---------------------------------------------------------------------------------------

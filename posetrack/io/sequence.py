@@ -3,13 +3,16 @@
 A sequence is what the tracker runs on and what the evaluation compares against: the
 depth frames of one recording (synthetic, ``posetrack synth``; or real, ``posetrack
 import``), the scene without the actor, the camera, and, when known, the ground truth
-(markers, joints, pose θ).  The file layout is documented in ``datasets/FORMAT.md``
-("Benchmark sequence").
+(markers, joints, pose θ).  The file layout is :data:`SEQUENCE_LAYOUT`, documented in
+``datasets/FORMAT.md`` ("Benchmark sequence").
 
-Reading validates the whole file except the depth values in :class:`SequenceReader`'s
-constructor; the depth frames are validated (finite, not negative) block by block as
-they are read, so a long sequence can be streamed without loading it
-(:meth:`SequenceReader.iter_depth`, :func:`iter_depth`).  Every failure is a
+The layout is checked once, by :func:`posetrack.io.schema.validate` (a file) and
+:func:`posetrack.io.schema.coerce` (a :class:`Sequence` being constructed); the values
+(ranges, NaN, vertex indices, a rotation) by :func:`_check_values`, for the reader and
+the writer alike.  Reading validates the whole file except the depth values in
+:class:`SequenceReader`'s constructor; the depth frames are validated (finite, not
+negative) block by block as they are read, so a long sequence can be streamed without
+loading it (:meth:`SequenceReader.iter_depth`, :func:`iter_depth`).  Every failure is a
 :class:`~posetrack.errors.SequenceError` with a one-line message naming the file, what
 is wrong and, where there is one, the frame (0-based index in the file).
 
@@ -24,8 +27,6 @@ import contextlib
 import dataclasses
 import functools
 import json
-import math
-import re
 from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -40,23 +41,41 @@ from posetrack.body.skeleton import JOINT_NAMES, N_DOF, N_JOINTS, BodyShape, dof
 from posetrack.camera import Camera
 from posetrack.errors import ConfigError, SequenceError
 from posetrack.io.atomic import atomic_path
-from posetrack.io.files import not_a_file
+from posetrack.io.schema import (
+    CheckedFile,
+    Dim,
+    Fail,
+    Layout,
+    attribute,
+    coerce,
+    damaged_as,
+    dataset,
+    file_error,
+    first_bad_value,
+    first_true,
+    missing_partner,
+    one_line,
+    open_h5,
+    validate,
+    value_error,
+)
 from posetrack.provenance import provenance_json
 
 __all__ = [
     "CAMERA_FRAME",
+    "GROUND_TRUTH",
     "KIND",
     "MAX_ABS_VALUE",
     "SCHEMA_VERSION",
+    "SEQUENCE_LAYOUT",
     "Origin",
     "Sequence",
     "SequenceReader",
     "SequenceWriter",
     "body_mesh_vertex_count",
+    "body_shape_from_json",
     "iter_depth",
     "name_problem",
-    "one_line",
-    "open_failure",
     "read_sequence",
     "write_sequence",
 ]
@@ -75,21 +94,89 @@ CAMERA_FRAME = (
     "of projection; pixel (u, v) = (column, row), 0-based, looks along "
     "((u - cx)/fx, (v - cy)/fy, 1)"
 )
+#: The ``condition`` of the datasets a synthetic sequence must hold (with their partners).
+GROUND_TRUTH = "ground truth"
+_ORIGINS = ("synthetic", "imported")
+
+#: The sequence file, as data (``datasets/FORMAT.md``, "Benchmark sequence").
+SEQUENCE_LAYOUT = Layout(
+    kind=KIND,
+    title="posetrack sequence",
+    schema_version=SCHEMA_VERSION,
+    dims=(
+        Dim("F", "frames"),
+        Dim("H", "pixel rows"),
+        Dim("W", "pixel columns"),
+        Dim("M", "markers"),
+    ),
+    fields=(
+        attribute("kind", "str"),
+        attribute("schema_version", "int"),
+        attribute("name", "str"),
+        attribute("origin", "str"),
+        attribute("depth_kind", "str"),
+        attribute("depth_units", "str", read=False, unit="m"),
+        attribute("fx", "float", unit="px"),
+        attribute("fy", "float", unit="px"),
+        attribute("cx", "float", unit="px"),
+        attribute("cy", "float", unit="px"),
+        attribute("width", "int", unit="px"),
+        attribute("height", "int", unit="px"),
+        attribute("fps", "float", unit="1/s"),
+        attribute("camera_name", "str"),
+        attribute("camera_frame", "str"),
+        attribute("body_shape", "JSON object or null"),
+        attribute("source_file", "JSON list of str"),
+        attribute("synth_config", "JSON object"),
+        attribute("provenance", "JSON object"),
+        attribute("joint_names", "JSON list", required=False, condition="with `joints`"),
+        attribute("dof_names", "JSON list", required=False, condition="with `theta`"),
+        # the first dataset fixes F, H and W
+        dataset("depth", ("F", "H", "W"), "float32", unit="m"),
+        dataset("background", ("H", "W"), "float32", unit="m"),
+        dataset(
+            "frame_times_s", ("F",), "float64", unit="s",
+            condition="written always; readers fall back to `k / fps`",
+        ),
+        dataset("source_frame", ("F",), "int64"),
+        dataset(
+            "source_file_index", ("F",), "int64", condition="written always; absent = all 0"
+        ),
+        dataset("markers", ("F", "M", 3), "float64", condition=GROUND_TRUTH, unit="m"),
+        dataset("marker_visible", ("F", "M"), "bool", together_with="markers"),
+        dataset("marker_vertex", ("M",), "int64", together_with="markers"),
+        dataset("marker_names", ("M",), "str", together_with="markers"),
+        dataset("joints", ("F", N_JOINTS, 3), "float64", condition=GROUND_TRUTH, unit="m"),
+        dataset("theta", ("F", N_DOF), "float64", condition=GROUND_TRUTH, unit="m, rad"),
+        dataset("camera_rotation", (3, 3), "float64", condition=GROUND_TRUTH),
+        dataset("camera_translation", (3,), "float64", together_with="camera_rotation", unit="m"),
+    ),
+)  # fmt: skip
+#: The :class:`Sequence` attribute that holds each dataset.
+_ARRAYS = {
+    "depth": "depth_m",
+    "background": "background_m",
+    "frame_times_s": "frame_times_s",
+    "source_frame": "source_frame",
+    "source_file_index": "source_file_index",
+    "markers": "markers_cam",
+    "marker_visible": "marker_visible",
+    "marker_vertex": "marker_vertex",
+    "marker_names": "marker_names",
+    "joints": "joints_cam",
+    "theta": "theta",
+    "camera_rotation": "camera_rotation",
+    "camera_translation": "camera_translation_m",
+}
+# the datasets a synthetic sequence must hold: the ground truth and their partners
+_GT = {f.name for f in SEQUENCE_LAYOUT.datasets if f.condition == GROUND_TRUTH}
+_GROUND_TRUTH = tuple(
+    f.name for f in SEQUENCE_LAYOUT.datasets if f.name in _GT or f.together_with in _GT
+)
 
 # HDF5 format bounds: fixed, so that the bytes do not depend on library defaults
 _LIBVER = ("v110", "v110")
 _GZIP_LEVEL = 4
-# the ground-truth datasets a synthetic sequence must carry
-_GT_FIELDS = (
-    "markers_cam",
-    "marker_visible",
-    "marker_vertex",
-    "marker_names",
-    "joints_cam",
-    "theta",
-    "camera_rotation",
-    "camera_translation_m",
-)
 _ROTATION_TOL = 1e-6
 #: Largest magnitude of a depth, background, marker, joint or camera-translation value
 #: (metres) or of a θ value a sequence file may hold.
@@ -100,8 +187,11 @@ MAX_ABS_VALUE = 1e3
 class Sequence:
     """One benchmark sequence: depth frames, background, camera and ground truth.
 
-    Arrays are converted to the documented dtypes on construction; shapes are checked
-    (``ValueError`` on a mismatch, which is a programming error, not bad input).
+    Arrays are converted to the dtypes of :data:`SEQUENCE_LAYOUT` on construction and
+    their shapes checked against it, with the datasets that go together and the ground
+    truth a synthetic sequence needs (``ValueError`` on a mismatch, which is a programming
+    error, not bad input).  Their values (NaN, ranges, the source indices) are checked
+    when the sequence is written, as when it is read.
 
     Attributes
     ----------
@@ -178,87 +268,42 @@ class Sequence:
     camera_translation_m: FloatArray | None = None
 
     def __post_init__(self) -> None:
-        h, w = self.camera.shape
-        put = object.__setattr__
         if not isinstance(self.name, str) or name_problem(self.name) is not None:
             raise ValueError(
                 f"Sequence.name must be a non-empty string that is a file name, got {self.name!r}"
             )
-        if self.origin not in ("synthetic", "imported"):
+        if self.origin not in _ORIGINS:
             raise ValueError(
                 f"Sequence.origin must be 'synthetic' or 'imported', got {self.origin!r}"
             )
-        t = _coerce("frame_times_s", self.frame_times_s, np.float64, (None,))
-        n = t.shape[0]
-        if n < 1:
-            raise ValueError("a sequence needs at least one frame")
-        put(self, "frame_times_s", t)
-        if self.depth_m is not None:
-            put(self, "depth_m", _coerce("depth_m", self.depth_m, np.float32, (n, h, w)))
-        put(self, "background_m", _coerce("background_m", self.background_m, np.float32, (h, w)))
-        put(self, "source_frame", _coerce("source_frame", self.source_frame, np.int64, (n,)))
+        put = object.__setattr__
+        h, w = self.camera.shape
+        dims = {"H": h, "W": w}
+        lay = SEQUENCE_LAYOUT
+        given = {ds: getattr(self, a) for ds, a in _ARRAYS.items() if getattr(self, a) is not None}
+        for ds in sorted(given, key=lambda d: d != "frame_times_s"):  # F: the frame times
+            a = _ARRAYS[ds]
+            put(self, a, coerce(lay.field(ds), given[ds], dims, lay, value_error, f"Sequence.{a}"))
+        pair = missing_partner(given, SEQUENCE_LAYOUT)
+        if pair is not None:
+            raise ValueError(
+                f"Sequence.{_ARRAYS[pair[0]]} and Sequence.{_ARRAYS[pair[1]]} go together"
+            )
+        missing = [_ARRAYS[ds] for ds in _GROUND_TRUTH if ds not in given]
+        if self.origin == "synthetic" and missing:
+            raise ValueError(
+                "a synthetic sequence needs all ground truth; missing " + ", ".join(missing)
+            )
         files = tuple(str(f) for f in self.source_files)
         if not files:
             raise ValueError("Sequence.source_files needs at least one entry")
         put(self, "source_files", files)
         if self.source_file_index is None:
-            idx = np.zeros(n, dtype=np.int64)
-        else:
-            idx = _coerce("source_file_index", self.source_file_index, np.int64, (n,))
-            if idx.size and (idx.min() < 0 or idx.max() >= len(files)):
-                raise ValueError("Sequence.source_file_index is outside source_files")
-        put(self, "source_file_index", idx)
+            put(self, "source_file_index", np.zeros(self.n_frames, dtype=np.int64))
+        if self.marker_names is not None:
+            put(self, "marker_names", tuple(str(s) for s in self.marker_names))
         put(self, "synth_config", dict(self.synth_config))
         put(self, "provenance", dict(self.provenance))
-
-        mk = (self.markers_cam, self.marker_visible, self.marker_vertex, self.marker_names)
-        if any(x is not None for x in mk) and any(x is None for x in mk):
-            raise ValueError(
-                "markers_cam, marker_visible, marker_vertex and marker_names go together"
-            )
-        if self.markers_cam is not None and self.marker_names is not None:
-            markers = _coerce("markers_cam", self.markers_cam, np.float64, (n, None, 3))
-            m = markers.shape[1]
-            if m < 1:
-                raise ValueError("markers are given but there are none (M = 0)")
-            put(self, "markers_cam", markers)
-            put(
-                self,
-                "marker_visible",
-                _coerce("marker_visible", self.marker_visible, np.bool_, (n, m)),
-            )
-            put(self, "marker_vertex", _coerce("marker_vertex", self.marker_vertex, np.int64, (m,)))
-            names = tuple(str(s) for s in self.marker_names)
-            if len(names) != m:
-                raise ValueError(f"{len(names)} marker_names for {m} markers")
-            put(self, "marker_names", names)
-        if self.joints_cam is not None:
-            put(
-                self,
-                "joints_cam",
-                _coerce("joints_cam", self.joints_cam, np.float64, (n, N_JOINTS, 3)),
-            )
-        if self.theta is not None:
-            put(self, "theta", _coerce("theta", self.theta, np.float64, (n, N_DOF)))
-        if (self.camera_rotation is None) != (self.camera_translation_m is None):
-            raise ValueError("camera_rotation and camera_translation_m go together")
-        if self.camera_rotation is not None:
-            put(
-                self,
-                "camera_rotation",
-                _coerce("camera_rotation", self.camera_rotation, np.float64, (3, 3)),
-            )
-            put(
-                self,
-                "camera_translation_m",
-                _coerce("camera_translation_m", self.camera_translation_m, np.float64, (3,)),
-            )
-        if self.origin == "synthetic":
-            missing = [f for f in _GT_FIELDS if getattr(self, f) is None]
-            if missing:
-                raise ValueError(
-                    "a synthetic sequence needs all ground truth; missing " + ", ".join(missing)
-                )
 
     @property
     def n_frames(self) -> int:
@@ -311,56 +356,86 @@ def name_problem(name: str) -> str | None:
     return None
 
 
-def _coerce(
-    name: str, value: ArrayLike | None, dtype: type[np.generic], shape: tuple[int | None, ...]
-) -> NDArray[Any]:
-    arr = np.ascontiguousarray(value, dtype=dtype)
-    if arr.ndim != len(shape) or any(
-        want is not None and got != want for got, want in zip(arr.shape, shape, strict=True)
-    ):
-        want_s = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
-        raise ValueError(f"Sequence.{name} has shape {arr.shape}, expected {want_s}")
-    return arr
+def body_shape_from_json(doc: Mapping[str, Any], fail: Fail) -> BodyShape:
+    """The body shape of a ``body_shape`` attribute (a JSON object), through ``fail``."""
+    try:
+        return BodyShape(**doc)
+    except (TypeError, ValueError) as exc:
+        raise fail(f"attribute 'body_shape' is not a body shape ({one_line(exc)})") from exc
 
 
-def _first_bad_frame(bad: NDArray[np.bool_]) -> tuple[int, int, int]:
-    """(frame, v, u) of the first True in a (F, H, W) mask that has one."""
-    k, v, u = np.unravel_index(int(np.argmax(bad)), bad.shape)
-    return int(k), int(v), int(u)
+# --------------------------------------------------------------------------- values
 
 
-def _check_sequence_values(seq: Sequence) -> None:
-    """ValueError when a non-depth array of ``seq`` has values no file may hold."""
-    bg = seq.background_m
-    if not np.isfinite(bg).all():
-        raise ValueError("background has NaN or inf")
-    if (bg < 0).any() or (bg > MAX_ABS_VALUE).any():
-        raise ValueError(f"background has a negative depth or one beyond {MAX_ABS_VALUE:g} m")
-    t = seq.frame_times_s
-    if not np.isfinite(t).all() or (np.diff(t) <= 0).any():
-        raise ValueError("frame_times_s must be finite and strictly increasing")
-    if seq.markers_cam is not None and seq.marker_visible is not None:
-        bad = seq.marker_visible & ~np.isfinite(seq.markers_cam).all(axis=-1)
-        if bad.any():
-            raise ValueError(
-                f"visible marker with NaN or inf in frame {int(np.argwhere(bad)[0][0])}"
-            )
-    if seq.marker_vertex is not None and (
-        (seq.marker_vertex < -1).any() or (seq.marker_vertex >= body_mesh_vertex_count()).any()
-    ):
-        raise ValueError("marker_vertex must be -1 or a vertex of the body mesh")
-    for name in ("joints_cam", "theta", "camera_rotation", "camera_translation_m"):
-        arr = getattr(seq, name)
-        if arr is not None and not np.isfinite(arr).all():
-            raise ValueError(f"{name} has NaN or inf")
-        if arr is not None and (np.abs(arr) > MAX_ABS_VALUE).any():
-            raise ValueError(f"{name} has a value beyond {MAX_ABS_VALUE:g}")
+def _check_values(seq: Sequence, fail: Fail) -> None:
+    """Refuse, through ``fail``, a non-depth value of ``seq`` that no file may hold.
+
+    The reader and the writer both call it (with a :class:`SequenceError` and a
+    ``ValueError``): the background, frame times and source indices, the markers, the
+    joints, θ and the camera transform.
+    """
+    _check_finite("background", seq.background_m, fail, per_frame=False)
+    if (seq.background_m < 0).any():
+        raise fail("background has a negative depth")
+    _check_finite("frame_times_s", seq.frame_times_s, fail, max_abs=None)
+    step = first_true(np.diff(seq.frame_times_s) <= 0)
+    if step is not None:
+        raise fail("frame_times_s is not strictly increasing", frame=step[0] + 1)
+    idx = seq.source_file_index
+    if idx is not None and (idx.min() < 0 or idx.max() >= len(seq.source_files)):
+        raise fail("dataset 'source_file_index' points outside 'source_file'")
     if seq.markers_cam is not None:
-        finite = np.nan_to_num(seq.markers_cam, posinf=0.0, neginf=0.0)
-        if (np.abs(finite) > MAX_ABS_VALUE).any():
-            raise ValueError(f"markers_cam has a coordinate beyond {MAX_ABS_VALUE:g} m")
-    if seq.camera_rotation is not None and not _is_rotation(seq.camera_rotation):
-        raise ValueError("camera_rotation is not a rotation matrix")
+        _check_markers(seq, fail)
+    if seq.joints_cam is not None:
+        _check_finite("joints", seq.joints_cam, fail)
+    if seq.theta is not None:
+        _check_finite("theta", seq.theta, fail)
+    if seq.camera_rotation is not None and seq.camera_translation_m is not None:
+        _check_finite("camera_rotation", seq.camera_rotation, fail, per_frame=False)
+        _check_finite("camera_translation", seq.camera_translation_m, fail, per_frame=False)
+        if not _is_rotation(seq.camera_rotation):
+            raise fail("dataset 'camera_rotation' is not a rotation matrix")
+
+
+def _check_finite(
+    name: str,
+    arr: NDArray[Any],
+    fail: Fail,
+    *,
+    per_frame: bool = True,
+    max_abs: float | None = MAX_ABS_VALUE,
+) -> None:
+    bad = first_bad_value(arr, max_abs=max_abs)
+    if bad is None:
+        return
+    frame = bad.index[0] if per_frame else None
+    if bad.what == "non-finite":
+        raise fail(f"{name} has NaN or inf", frame=frame)
+    raise fail(f"{name} has a value beyond {max_abs:g}", frame=frame)
+
+
+def _check_markers(seq: Sequence, fail: Fail) -> None:
+    """Visible markers finite, coordinates within range, vertices of the body mesh."""
+    markers, visible = seq.markers_cam, seq.marker_visible
+    vertex, names = seq.marker_vertex, seq.marker_names
+    assert markers is not None and visible is not None
+    assert vertex is not None and names is not None
+    at = first_true(visible & ~np.isfinite(markers).all(axis=-1))
+    if at is not None:
+        raise fail(f"visible marker '{names[at[1]]}' has NaN or inf", frame=at[0])
+    finite = np.nan_to_num(markers, nan=0.0, posinf=0.0, neginf=0.0)  # not visible: any
+    at = first_true((np.abs(finite) > MAX_ABS_VALUE).any(axis=-1))
+    if at is not None:
+        raise fail(
+            f"marker '{names[at[1]]}' has a coordinate beyond {MAX_ABS_VALUE:g} m", frame=at[0]
+        )
+    if (vertex < -1).any():
+        raise fail("dataset 'marker_vertex' has a value below -1")
+    n_vertices = body_mesh_vertex_count()
+    if (vertex >= n_vertices).any():
+        raise fail(
+            f"dataset 'marker_vertex' names a vertex beyond the body mesh (0 to {n_vertices - 1})"
+        )
 
 
 def _is_rotation(r: FloatArray) -> bool:
@@ -369,18 +444,18 @@ def _is_rotation(r: FloatArray) -> bool:
 
 def _check_depth_block(depth_m: Float32Array, start: int) -> tuple[str, int] | None:
     """The problem of a (n, H, W) depth block, and the frame, or None."""
-    bad = ~np.isfinite(depth_m)
-    if bad.any():
-        k, v, u = _first_bad_frame(bad)
+    bad = first_bad_value(depth_m, max_abs=None)
+    if bad is not None:
+        k, v, u = bad.index
         return f"depth has NaN or inf at pixel (u={u}, v={v})", start + k
-    neg = depth_m < 0
-    if neg.any():
-        k, v, u = _first_bad_frame(neg)
+    at = first_true(depth_m < 0)
+    if at is not None:
+        k, v, u = at
         value = float(depth_m[k, v, u])
         return f"depth has a negative value ({value:g} m) at pixel (u={u}, v={v})", start + k
-    far = depth_m > MAX_ABS_VALUE
-    if far.any():
-        k, v, u = _first_bad_frame(far)
+    at = first_true(depth_m > MAX_ABS_VALUE)
+    if at is not None:
+        k, v, u = at
         value = float(depth_m[k, v, u])
         return (
             f"depth has a value beyond {MAX_ABS_VALUE:g} m ({value:g} m) at pixel (u={u}, v={v})",
@@ -427,7 +502,7 @@ class SequenceWriter:
         self._written = np.zeros(header.n_frames, dtype=np.bool_)
 
     def __enter__(self) -> SequenceWriter:
-        _check_sequence_values(self.header)
+        _check_values(self.header, value_error)
         stack = contextlib.ExitStack()
         try:
             tmp = stack.enter_context(atomic_path(self.path, suffix=".h5.tmp"))
@@ -578,33 +653,6 @@ def write_sequence(seq: Sequence, path: str | Path) -> None:
 # --------------------------------------------------------------------------- reading
 
 
-def one_line(exc: BaseException) -> str:
-    """The message of an exception on one line (its type name when it has none)."""
-    return " ".join(str(exc).split()) or type(exc).__name__
-
-
-def open_failure(exc: OSError) -> str:
-    """What ``h5py.File`` failing to open a file means, in one line."""
-    text = one_line(exc)
-    m = re.search(r"truncated file: eof = (\d+).*?stored_eof = (\d+)", text)
-    if m:
-        return (
-            f"not a readable HDF5 file: truncated ({m.group(1)} of {m.group(2)} bytes; "
-            "was it fully written or copied?)"
-        )
-    if "signature" in text:
-        return "not a readable HDF5 file (no HDF5 signature)"
-    return f"not a readable HDF5 file ({text})"
-
-
-_DTYPES: dict[str, tuple[str, int]] = {
-    "float32": ("f", 4),
-    "float64": ("f", 8),
-    "int64": ("i", 8),
-    "bool": ("b", 1),
-}
-
-
 class SequenceReader:
     """An open sequence file: validated metadata, and depth frames read on demand.
 
@@ -638,21 +686,14 @@ class SequenceReader:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
-        problem = not_a_file(self.path, "sequence file")
-        if problem:
-            raise SequenceError(self.path, problem)
+        self._fail = file_error(SequenceError, self.path)
+        self._h5: h5py.File = open_h5(self.path, "sequence file", SequenceError)
         try:
-            self._h5: Any = h5py.File(self.path, "r")
-        except OSError as exc:
-            raise SequenceError(self.path, open_failure(exc)) from exc
-        try:
-            self.sequence = self._read_header()
-        except SequenceError:
+            with damaged_as(SequenceError, self.path):
+                self.sequence = self._read_header()
+        except BaseException:
             self._h5.close()
             raise
-        except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:
-            self._h5.close()
-            raise SequenceError(self.path, f"damaged file ({one_line(exc)})") from exc
 
     # -- context manager
     def __enter__(self) -> SequenceReader:
@@ -725,284 +766,91 @@ class SequenceReader:
             yield start, self.read_depth(start, min(start + chunk, self.n_frames))
 
     # -- validation of everything else
-    def _fail(self, message: str, frame: int | None = None) -> SequenceError:
-        return SequenceError(self.path, message, frame=frame)
-
-    def _attr(self, name: str) -> Any:
-        if name not in self._h5.attrs:
-            raise self._fail(f"missing attribute '{name}'")
-        value = self._h5.attrs[name]
-        if isinstance(value, np.ndarray) and value.shape == ():
-            value = value[()]
-        if isinstance(value, bytes):
-            value = value.decode("utf-8")
-        return value
-
-    def _attr_str(self, name: str) -> str:
-        value = self._attr(name)
-        if not isinstance(value, str):
-            raise self._fail(f"attribute '{name}' is not a string")
-        return value
-
-    def _attr_float(self, name: str) -> float:
-        value = self._attr(name)
-        if isinstance(value, bool | np.bool_) or not isinstance(value, int | float | np.number):
-            raise self._fail(f"attribute '{name}' is not a number")
-        out = float(value)
-        if not math.isfinite(out):
-            raise self._fail(f"attribute '{name}' is not finite")
-        return out
-
-    def _attr_int(self, name: str) -> int:
-        value = self._attr_float(name)
-        if value != int(value):
-            raise self._fail(f"attribute '{name}' is not an integer")
-        return int(value)
-
-    def _attr_json(self, name: str) -> Any:
-        text = self._attr_str(name)
-        try:
-            return json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise self._fail(f"attribute '{name}' is not valid JSON ({exc.msg})") from exc
-
-    def _dataset(self, name: str, shape: tuple[tuple[str, int | None], ...], dtype: str) -> Any:
-        if name not in self._h5:
-            raise self._fail(f"missing dataset '{name}'")
-        ds = self._h5[name]
-        if not isinstance(ds, h5py.Dataset):
-            raise self._fail(f"'{name}' is not a dataset")
-        if len(ds.shape) != len(shape) or any(
-            want is not None and got != want for got, (_, want) in zip(ds.shape, shape, strict=True)
-        ):
-            want_s = ", ".join(
-                lbl if v is None else (f"{lbl}={v}" if lbl else str(v)) for lbl, v in shape
-            )
-            raise self._fail(f"dataset '{name}' has shape {ds.shape}, expected ({want_s})")
-        if dtype == "str":
-            ok = h5py.check_string_dtype(ds.dtype) is not None
-        else:
-            kind, size = _DTYPES[dtype]
-            ok = ds.dtype.kind == kind and ds.dtype.itemsize == size
-        if not ok:
-            raise self._fail(f"dataset '{name}' has dtype {ds.dtype}, expected {dtype}")
-        return ds
-
-    def _values(
-        self, name: str, shape: tuple[tuple[str, int | None], ...], dtype: str
-    ) -> NDArray[Any]:
-        ds = self._dataset(name, shape, dtype)
-        if dtype == "str":
-            return np.asarray(ds.asstr()[()], dtype=object)
-        np_dtype = {"float32": np.float32, "float64": np.float64, "int64": np.int64}.get(
-            dtype, np.bool_
-        )
-        return np.asarray(ds[()], dtype=np_dtype)
-
-    def _finite(
-        self,
-        name: str,
-        arr: NDArray[Any],
-        *,
-        per_frame: bool = True,
-        max_abs: float | None = MAX_ABS_VALUE,
-    ) -> None:
-        bad = ~np.isfinite(arr)
-        if bad.any():
-            frame = int(np.argwhere(bad)[0][0]) if per_frame else None
-            raise self._fail(f"{name} has NaN or inf", frame=frame)
-        if max_abs is not None:
-            big = np.abs(arr) > max_abs
-            if big.any():
-                frame = int(np.argwhere(big)[0][0]) if per_frame else None
-                raise self._fail(f"{name} has a value beyond {max_abs:g}", frame=frame)
-
     def _read_header(self) -> Sequence:
-        h5 = self._h5
-        kind = h5.attrs.get("kind")
-        if isinstance(kind, bytes):
-            kind = kind.decode("utf-8", "replace")
-        if kind != KIND:
-            what = "missing" if kind is None else f"is {kind!r}"
-            raise self._fail(f"not a posetrack sequence (attribute 'kind' {what})")
-        ver = self._attr_int("schema_version")
-        if ver != SCHEMA_VERSION:
-            raise self._fail(
-                f"schema_version {ver} is not supported (this posetrack reads {SCHEMA_VERSION})"
-            )
-        origin = self._attr_str("origin")
-        if origin not in ("synthetic", "imported"):
+        chk = validate(self._h5, SEQUENCE_LAYOUT, self._fail, lazy=("depth",))
+        origin = chk.text("origin")
+        if origin not in _ORIGINS:
             raise self._fail(
                 f"attribute 'origin' is {origin!r}, expected 'synthetic' or 'imported'"
             )
-        name = self._attr_str("name")
+        name = chk.text("name")
         problem = name_problem(name)
         if problem is not None:
             raise self._fail(f"attribute 'name' {problem}")
+        missing = next((ds for ds in _GROUND_TRUTH if not chk.has(ds)), None)
+        if origin == "synthetic" and missing is not None:
+            raise self._fail(f"missing dataset '{missing}' (required in a synthetic sequence)")
+        camera = self._camera(chk)
+        files = chk.json("source_file")
+        if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
+            raise self._fail("attribute 'source_file' is not a non-empty JSON list of strings")
+        for ds, attr, want, what in (
+            ("joints", "joint_names", list(JOINT_NAMES), "20-joint model"),
+            ("theta", "dof_names", list(dof_names()), "pose vector"),
+        ):
+            if chk.has(ds) and chk.has(attr) and chk.json(attr) != want:
+                raise self._fail(f"{attr} differ from this posetrack's {what}")
+        times = chk.get_array("frame_times_s")
+        shape = chk.json("body_shape")  # a JSON object or null
+        body_shape = body_shape_from_json(shape, self._fail) if isinstance(shape, dict) else None
+        names = chk.get_array("marker_names")
+        try:
+            seq = Sequence(
+                name=name,
+                camera=camera,
+                depth_m=None,
+                background_m=chk.array("background"),
+                frame_times_s=(
+                    np.arange(chk.dims["F"], dtype=np.float64) / camera.fps
+                    if times is None
+                    else times
+                ),
+                source_files=tuple(files),
+                source_frame=chk.array("source_frame"),
+                source_file_index=chk.get_array("source_file_index"),
+                origin=cast(Origin, origin),
+                body_shape=body_shape,
+                synth_config=chk.json_object("synth_config"),
+                provenance=chk.json_object("provenance"),
+                markers_cam=chk.get_array("markers"),
+                marker_visible=chk.get_array("marker_visible"),
+                marker_vertex=chk.get_array("marker_vertex"),
+                marker_names=None if names is None else tuple(str(s) for s in names),
+                joints_cam=chk.get_array("joints"),
+                theta=chk.get_array("theta"),
+                camera_rotation=chk.get_array("camera_rotation"),
+                camera_translation_m=chk.get_array("camera_translation"),
+            )
+        except ValueError as exc:  # pragma: no cover - validate() checked the same layout
+            raise self._fail(one_line(exc)) from exc
+        _check_values(seq, self._fail)
+        return seq
 
-        depth = self._dataset("depth", (("F", None), ("H", None), ("W", None)), "float32")
-        n, h, w = (int(x) for x in depth.shape)
-        if n < 1 or h < 1 or w < 1:
-            raise self._fail(f"dataset 'depth' has shape {depth.shape}: no frames or no pixels")
-        depth_kind = self._attr_str("depth_kind")
+    def _camera(self, chk: CheckedFile) -> Camera:
+        """The camera of the attributes, of the size of the depth frames."""
+        depth_kind = chk.text("depth_kind")
         if depth_kind not in ("radial", "z"):
             raise self._fail(f"attribute 'depth_kind' is {depth_kind!r}, expected 'radial' or 'z'")
-        width, height = self._attr_int("width"), self._attr_int("height")
+        width, height = chk.integer("width"), chk.integer("height")
+        w, h = chk.dims["W"], chk.dims["H"]
         if (width, height) != (w, h):
             raise self._fail(
                 f"camera attributes say {width}x{height} but the depth frames are {w}x{h}"
             )
         try:
-            camera = Camera(
+            return Camera(
                 width=width,
                 height=height,
-                fx=self._attr_float("fx"),
-                fy=self._attr_float("fy"),
-                cx=self._attr_float("cx"),
-                cy=self._attr_float("cy"),
-                fps=self._attr_float("fps"),
+                fx=chk.number("fx"),
+                fy=chk.number("fy"),
+                cx=chk.number("cx"),
+                cy=chk.number("cy"),
+                fps=chk.number("fps"),
                 depth_kind=cast(Literal["radial", "z"], depth_kind),
-                name=self._attr_str("camera_name"),
+                name=chk.text("camera_name"),
             )
         except ConfigError as exc:
             raise self._fail(f"camera attributes: {exc}") from exc
-        if "camera_frame" not in h5.attrs:
-            raise self._fail("missing attribute 'camera_frame'")
-
-        fh, fw = ("H", h), ("W", w)
-        ff = ("F", n)
-        background = self._values("background", (fh, fw), "float32")
-        self._finite("background", background, per_frame=False)
-        if (background < 0).any():
-            raise self._fail("background has a negative depth")
-        if "frame_times_s" in h5:
-            times = self._values("frame_times_s", (ff,), "float64")
-            self._finite("frame_times_s", times, max_abs=None)
-            if (np.diff(times) <= 0).any():
-                k = int(np.argmax(np.diff(times) <= 0)) + 1
-                raise self._fail("frame_times_s is not strictly increasing", frame=k)
-        else:
-            times = np.arange(n, dtype=np.float64) / camera.fps
-        source_frame = self._values("source_frame", (ff,), "int64")
-        files = self._attr_json("source_file")
-        if not isinstance(files, list) or not files or not all(isinstance(f, str) for f in files):
-            raise self._fail("attribute 'source_file' is not a non-empty JSON list of strings")
-        if "source_file_index" in h5:
-            file_index = self._values("source_file_index", (ff,), "int64")
-            if file_index.min() < 0 or file_index.max() >= len(files):
-                raise self._fail("dataset 'source_file_index' points outside 'source_file'")
-        else:
-            file_index = np.zeros(n, dtype=np.int64)
-
-        gt: dict[str, Any] = {}
-        marker_sets = ("markers", "marker_visible", "marker_vertex", "marker_names")
-        present = [x for x in marker_sets if x in h5]
-        if present and len(present) < len(marker_sets):
-            missing = next(x for x in marker_sets if x not in h5)
-            raise self._fail(
-                f"missing dataset '{missing}' (markers need all of {', '.join(marker_sets)})"
-            )
-        if present:
-            markers = self._values("markers", (ff, ("M", None), ("", 3)), "float64")
-            m = markers.shape[1]
-            if m < 1:
-                raise self._fail("dataset 'markers' holds no markers (M = 0)")
-            fm = ("M", m)
-            visible = self._values("marker_visible", (ff, fm), "bool")
-            vertex = self._values("marker_vertex", (fm,), "int64")
-            names = self._values("marker_names", (fm,), "str")
-            bad = visible & ~np.isfinite(markers).all(axis=-1)
-            if bad.any():
-                k, j = (int(x) for x in np.argwhere(bad)[0])
-                raise self._fail(f"visible marker '{names[j]}' has NaN or inf", frame=k)
-            big = (np.abs(np.nan_to_num(markers, posinf=0.0, neginf=0.0)) > MAX_ABS_VALUE).any(
-                axis=-1
-            )
-            if big.any():
-                k, j = (int(x) for x in np.argwhere(big)[0])
-                raise self._fail(
-                    f"marker '{names[j]}' has a coordinate beyond {MAX_ABS_VALUE:g} m", frame=k
-                )
-            if (vertex < -1).any():
-                raise self._fail("dataset 'marker_vertex' has a value below -1")
-            n_vertices = body_mesh_vertex_count()
-            if (vertex >= n_vertices).any():
-                raise self._fail(
-                    "dataset 'marker_vertex' names a vertex beyond the body mesh "
-                    f"(0 to {n_vertices - 1})"
-                )
-            gt.update(
-                markers_cam=markers,
-                marker_visible=visible,
-                marker_vertex=vertex,
-                marker_names=tuple(str(s) for s in names),
-            )
-        if "joints" in h5:
-            if "joint_names" in h5.attrs and self._attr_json("joint_names") != list(JOINT_NAMES):
-                raise self._fail("joint_names differ from this posetrack's 20-joint model")
-            joints = self._values("joints", (ff, ("", N_JOINTS), ("", 3)), "float64")
-            self._finite("joints", joints)
-            gt["joints_cam"] = joints
-        if "theta" in h5:
-            if "dof_names" in h5.attrs and self._attr_json("dof_names") != list(dof_names()):
-                raise self._fail("dof_names differ from this posetrack's pose vector")
-            theta = self._values("theta", (ff, ("", N_DOF)), "float64")
-            self._finite("theta", theta)
-            gt["theta"] = theta
-        if ("camera_rotation" in h5) != ("camera_translation" in h5):
-            missing = "camera_translation" if "camera_rotation" in h5 else "camera_rotation"
-            raise self._fail(f"missing dataset '{missing}' (the camera transform needs both)")
-        if "camera_rotation" in h5:
-            rot = self._values("camera_rotation", (("", 3), ("", 3)), "float64")
-            trans = self._values("camera_translation", (("", 3),), "float64")
-            self._finite("camera_rotation", rot, per_frame=False)
-            self._finite("camera_translation", trans, per_frame=False)
-            if not _is_rotation(rot):
-                raise self._fail("dataset 'camera_rotation' is not a rotation matrix")
-            gt.update(camera_rotation=rot, camera_translation_m=trans)
-        if origin == "synthetic":
-            need = {
-                "markers_cam": "markers",
-                "joints_cam": "joints",
-                "theta": "theta",
-                "camera_rotation": "camera_rotation",
-            }
-            for key, ds_name in need.items():
-                if key not in gt:
-                    raise self._fail(
-                        f"missing dataset '{ds_name}' (required in a synthetic sequence)"
-                    )
-
-        shape_json = self._attr_json("body_shape")
-        body_shape: BodyShape | None = None
-        if shape_json is not None:
-            try:
-                body_shape = BodyShape(**shape_json)
-            except (TypeError, ValueError) as exc:
-                raise self._fail(f"attribute 'body_shape' is not a body shape ({exc})") from exc
-        synth_config = self._attr_json("synth_config")
-        provenance = self._attr_json("provenance")
-        for attr, value in (("synth_config", synth_config), ("provenance", provenance)):
-            if not isinstance(value, dict):
-                raise self._fail(f"attribute '{attr}' is not a JSON object")
-        try:
-            return Sequence(
-                name=name,
-                camera=camera,
-                depth_m=None,
-                background_m=background,
-                frame_times_s=times,
-                source_files=tuple(files),
-                source_frame=source_frame,
-                source_file_index=file_index,
-                origin=cast(Origin, origin),
-                body_shape=body_shape,
-                synth_config=synth_config,
-                provenance=provenance,
-                **gt,
-            )
-        except ValueError as exc:  # pragma: no cover - the checks above come first
-            raise self._fail(one_line(exc)) from exc
 
 
 def iter_depth(path: str | Path, chunk: int = 64) -> Iterator[tuple[int, Float32Array]]:

@@ -10,12 +10,12 @@ from pathlib import Path
 from typing import Any
 
 from posetrack.camera import Camera, camera_profile
-from posetrack.config import params_from_mapping
 from posetrack.errors import ConfigError
 from posetrack.io.atomic import output_folder, write_text_atomic
 from posetrack.io.sequence import Sequence, write_sequence
 from posetrack.mocap.load import find_motion_files, load_motion
 from posetrack.mocap.motion import Motion
+from posetrack.params import params_from_mapping
 from posetrack.progress import Progress
 from posetrack.provenance import make_provenance
 from posetrack.synth.scene import SceneParams

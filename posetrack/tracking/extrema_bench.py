@@ -5,22 +5,30 @@ nodes settled and the wall time of the Dijkstra pass that finds the n-th extremu
 the incremental Dijkstra of §3.2 and for the restart reference of [20] (a new full
 multi-source Dijkstra per extremum).  Times are medians over repeated runs on the same
 prepared graph; the graph construction and the components/bridging stage are timed
-separately.  A plot of Fig. 3 is built from these numbers (one cloud per frame, averaged
-by the caller).
+separately.  :func:`bench_extrema` does that for frames of a sequence, prepared as the
+tracker prepares them, and averages over the frames (``posetrack bench-extrema``; the
+plot of Fig. 3 in ``posetrack evaluate --extrema``).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import statistics
 import time
-from typing import TypedDict
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypedDict
 
 import numpy as np
 from numpy.typing import NDArray
 
+from posetrack.io.sequence import SequenceReader
+from posetrack.provenance import make_provenance
 from posetrack.tracking.extrema import ExtremaParams, extrema_on_graph, prepare_graph
+from posetrack.tracking.prepare import prepare
+from posetrack.tracking.tracker import TrackerParams
 
-__all__ = ["ExtremaCost", "extrema_cost_per_n"]
+__all__ = ["ExtremaBenchmark", "ExtremaCost", "bench_extrema", "extrema_cost_per_n"]
 
 
 class ExtremaCost(TypedDict):
@@ -145,4 +153,128 @@ def extrema_cost_per_n(
         n_kept_nodes=eg.n_kept_nodes,
         n_components=eg.n_components,
         repeats=repeats,
+    )
+
+
+class ExtremaBenchmark(TypedDict):
+    """What :func:`bench_extrema` returns (the file ``posetrack bench-extrema`` writes).
+
+    Keys
+    ----
+    kind : str
+        ``"posetrack-extrema-cost"``.
+    sequence, sequence_file, resolution : str
+    frames : list of int
+        The frames measured.
+    n : list of int
+        1, 2, … up to the most extrema any frame gave.
+    incremental_visits, restart_visits : list of float
+        Mean nodes settled for the n-th extremum, over the frames that reach n.
+    incremental_ms, restart_ms : list of float
+        Mean of the per-frame median times, milliseconds.
+    visits_ratio : float or None
+        Sum of restart visits over sum of incremental visits.
+    same_extrema : bool
+        Whether both variants found the same extrema in every frame.
+    per_frame : list of ExtremaCost
+    provenance : dict
+    """
+
+    kind: str
+    sequence: str
+    sequence_file: str
+    resolution: str
+    frames: list[int]
+    n: list[int]
+    incremental_visits: list[float]
+    restart_visits: list[float]
+    incremental_ms: list[float]
+    restart_ms: list[float]
+    visits_ratio: float | None
+    same_extrema: bool
+    per_frame: list[ExtremaCost]
+    provenance: Mapping[str, Any]
+
+
+def _mean_per_n(values: list[list[int]] | list[list[float]], n_max: int) -> list[float]:
+    """The mean at each n (index n - 1) over the frames that reach n."""
+    return [float(np.mean([float(v[i]) for v in values if len(v) > i])) for i in range(n_max)]
+
+
+def bench_extrema(
+    sequence_path: str | Path,
+    params: TrackerParams | None = None,
+    *,
+    frames: int = 10,
+    repeats: int = 3,
+    command: str | None = None,
+    config: Mapping[str, Any] | None = None,
+) -> ExtremaBenchmark:
+    """Nodes visited and time for the n-th extremum over frames of a sequence (Fig. 3).
+
+    ``frames`` frames evenly spaced over the sequence are prepared as the tracker does
+    (``params.prep`` at ``params.resolution``) and measured with
+    :func:`extrema_cost_per_n`; frames with fewer than ``params.min_points`` points are
+    skipped.  The per-n numbers are means over the frames that reach that n.
+
+    Parameters
+    ----------
+    sequence_path : str or Path
+        A sequence file (``posetrack synth``, ``posetrack import``).
+    params : TrackerParams, optional
+        Its ``prep``, ``resolution``, ``min_points`` and ``extrema`` are used.
+    frames : int
+        Frames measured, evenly spaced.
+    repeats : int
+        Timed runs per measurement (:func:`extrema_cost_per_n`).
+    command : str, optional
+        The command line, for the provenance record.
+    config : mapping, optional
+        The resolved configuration, for the provenance record.
+
+    Returns
+    -------
+    ExtremaBenchmark
+        A plain dict (``posetrack evaluate --extrema`` reads it back).
+    """
+    prm = params if params is not None else TrackerParams()
+    if frames < 1:
+        raise ValueError(f"frames must be >= 1, got {frames}")
+    prep = dataclasses.replace(prm.prep, resolution=prm.resolution)
+    per_frame: list[ExtremaCost] = []
+    used: list[int] = []
+    with SequenceReader(sequence_path) as reader:
+        seq = reader.sequence
+        f = reader.n_frames
+        picks = np.unique(np.linspace(0, f - 1, min(f, frames)).round().astype(np.int64))
+        for k in picks:
+            fr = prepare(reader.read_frame(int(k)), seq.background_m, seq.camera, prep)
+            if fr.n_points < max(prm.min_points, 2):
+                continue
+            per_frame.append(
+                extrema_cost_per_n(
+                    fr.cloud_w, fr.pixel_index, fr.mask.shape, prm.extrema, repeats=repeats
+                )
+            )
+            used.append(int(k))
+    n_max = max((len(c["n"]) for c in per_frame), default=0)
+    inc = _mean_per_n([c["incremental_visits"] for c in per_frame], n_max)
+    rst = _mean_per_n([c["restart_visits"] for c in per_frame], n_max)
+    return ExtremaBenchmark(
+        kind="posetrack-extrema-cost",
+        sequence=seq.name,
+        sequence_file=str(sequence_path),
+        resolution=prm.resolution,
+        frames=used,
+        n=list(range(1, n_max + 1)),
+        incremental_visits=inc,
+        restart_visits=rst,
+        incremental_ms=_mean_per_n([c["incremental_ms"] for c in per_frame], n_max),
+        restart_ms=_mean_per_n([c["restart_ms"] for c in per_frame], n_max),
+        visits_ratio=(sum(rst) / sum(inc)) if sum(inc) > 0 else None,
+        same_extrema=all(bool(c["same_extrema"]) for c in per_frame),
+        per_frame=per_frame,
+        provenance=make_provenance(
+            command=command, config=dict(config or {}), inputs=[sequence_path]
+        ),
     )

@@ -19,7 +19,6 @@ from fuzzing import check_result, h5_mutants
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
 from posetrack.database.build import build_database
 from posetrack.database.store import write_database
 from posetrack.io.sequence import write_sequence
@@ -41,7 +40,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     root = tmp_path_factory.mktemp("h5")
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=0.5), names=("walk", "wave"))
-    db, _ = build_database([motions], Config())
+    db, _ = build_database([motions])
     write_database(db, root / "db.h5")
     cam = dataclasses.replace(camera_profile("sr4000").scaled(0.5), name="sr4000-half")
     prm = SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0, max_seconds=2 / 30)

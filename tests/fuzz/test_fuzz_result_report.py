@@ -25,8 +25,7 @@ from click.testing import CliRunner, Result
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
 from posetrack.io.result import write_result
 from posetrack.io.sequence import write_sequence
@@ -66,10 +65,7 @@ def generated(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
     write_sequence(seq, seq_path)
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=0.5))  # a small database: fast
-    cfg = dataclasses.replace(
-        Config(), database=dataclasses.replace(Config().database, threshold_m=0.12)
-    )
-    db, _ = build_database([motions], cfg)
+    db, _ = build_database([motions], params=DatabaseParams(threshold_m=0.12))
     db_path = root / "db.h5"
     write_database(db, db_path)
     params = TrackerParams()

@@ -6,8 +6,10 @@ from pathlib import Path
 
 import pytest
 
-from posetrack.config import Config, DatabaseParams, load_config, params_from_mapping
+from posetrack.config import Config, load_config
+from posetrack.database.build import DatabaseParams
 from posetrack.errors import ConfigError
+from posetrack.params import params_from_mapping
 
 
 def test_defaults_are_the_papers() -> None:

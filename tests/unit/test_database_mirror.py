@@ -12,8 +12,7 @@ from posetrack.body.mesh import build_mesh
 from posetrack.body.mirror import MIRROR_JOINTS, mirror_joints, mirror_theta
 from posetrack.body.skeleton import END_EFFECTORS, JOINT_INDEX, default_skeleton
 from posetrack.body.skinning import skin
-from posetrack.config import Config, DatabaseParams
-from posetrack.database.build import build_database, poses_from_motions
+from posetrack.database.build import DatabaseParams, build_database, poses_from_motions
 from posetrack.database.normalize import normalize_theta
 from posetrack.database.sampling import min_pairwise_distance, nearest_distances
 from posetrack.database.store import read_database, write_database
@@ -30,8 +29,8 @@ def motions(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return folder
 
 
-def _cfg(mirror: bool) -> Config:
-    return Config(database=DatabaseParams(threshold_m=THRESHOLD_M, mirror=mirror))
+def _cfg(mirror: bool) -> DatabaseParams:
+    return DatabaseParams(threshold_m=THRESHOLD_M, mirror=mirror)
 
 
 def test_mirror_is_on_by_default_and_validated() -> None:
@@ -41,8 +40,8 @@ def test_mirror_is_on_by_default_and_validated() -> None:
 
 
 def test_input_set_holds_the_mirrored_poses(motions: Path) -> None:
-    plain = poses_from_motions([motions], _cfg(False))
-    both = poses_from_motions([motions], _cfg(True))
+    plain = poses_from_motions([motions], params=_cfg(False))
+    both = poses_from_motions([motions], params=_cfg(True))
     n = plain.theta.shape[0]
     assert n == 180  # 2 motions x 90 frames
     assert both.theta.shape[0] == 2 * n and both.n_mirrored == n
@@ -58,9 +57,9 @@ def test_input_set_holds_the_mirrored_poses(motions: Path) -> None:
 
 
 def test_database_covers_poses_and_mirrors(motions: Path) -> None:
-    poses = poses_from_motions([motions], _cfg(False))
-    db, stats = build_database([motions], _cfg(True), command="test")
-    plain, _ = build_database([motions], _cfg(False), command="test")
+    poses = poses_from_motions([motions], params=_cfg(False))
+    db, stats = build_database([motions], params=_cfg(True), command="test")
+    plain, _ = build_database([motions], params=_cfg(False), command="test")
     n = poses.theta.shape[0]
     assert db.mirror and db.n_input_poses == 2 * n and db.n_input_mirrored == n
     assert stats.n_input_mirrored == n and stats.n_selected_mirrored == db.n_mirrored
@@ -80,7 +79,7 @@ def test_database_covers_poses_and_mirrors(motions: Path) -> None:
 
 
 def test_features_are_those_of_the_mirrored_theta(motions: Path) -> None:
-    db, _ = build_database([motions], _cfg(True))
+    db, _ = build_database([motions], params=_cfg(True))
     skel = default_skeleton()
     mesh = build_mesh(skel)
     rows = np.flatnonzero(db.mirrored)
@@ -98,7 +97,7 @@ def test_features_are_those_of_the_mirrored_theta(motions: Path) -> None:
 
 
 def test_mirror_record_round_trips(motions: Path, tmp_path: Path) -> None:
-    db, _ = build_database([motions], _cfg(True), command="test")
+    db, _ = build_database([motions], params=_cfg(True), command="test")
     assert db.provenance["config"]["database"]["mirror"] is True
     path = tmp_path / "db.h5"
     write_database(db, path)

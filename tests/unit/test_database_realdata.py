@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posetrack.config import Config
 from posetrack.database.build import build_database, poses_from_motions
 from posetrack.database.normalize import pose_distance
 from posetrack.database.sampling import min_pairwise_distance, nearest_distances
@@ -20,9 +19,8 @@ pytestmark = pytest.mark.realdata
 def train_build(
     cmu_dir: Path, tmp_path_factory: pytest.TempPathFactory
 ) -> tuple[PoseDatabase, object, Path]:
-    cfg = Config()
-    poses = poses_from_motions([cmu_dir / "train"], cfg)
-    db, _ = build_database([cmu_dir / "train"], cfg, command="test")
+    poses = poses_from_motions([cmu_dir / "train"])
+    db, _ = build_database([cmu_dir / "train"], command="test")
     out = tmp_path_factory.mktemp("db") / "train.h5"
     write_database(db, out)
     return db, poses, out

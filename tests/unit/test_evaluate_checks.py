@@ -24,8 +24,7 @@ from posetrack_cli.main import cli
 
 from posetrack.body.skeleton import N_DOF
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
 from posetrack.io.result import STAGES, TrackResult, read_result, write_result
 from posetrack.io.sequence import Sequence, read_sequence, write_sequence
@@ -95,10 +94,7 @@ def data(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     write_sequence(_render("wave", "wave"), seqs / "wave.h5")
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=1.0))
-    cfg = dataclasses.replace(
-        Config(), database=dataclasses.replace(Config().database, threshold_m=0.08)
-    )
-    db, _ = build_database([motions], cfg)
+    db, _ = build_database([motions], params=DatabaseParams(threshold_m=0.08))
     write_database(db, root / "db.h5")
     return {"root": root, "kick": seqs / "kick.h5", "wave": seqs / "wave.h5", "db": root / "db.h5"}
 

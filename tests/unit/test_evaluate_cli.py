@@ -12,8 +12,7 @@ from click.testing import CliRunner
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
 from posetrack.io.result import read_result, write_result
 from posetrack.io.sequence import write_sequence
@@ -32,10 +31,7 @@ def tracked(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path, Path]
     root = tmp_path_factory.mktemp("eval")
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=4.0))
-    cfg = dataclasses.replace(
-        Config(), database=dataclasses.replace(Config().database, threshold_m=0.03)
-    )
-    db, _ = build_database([motions], cfg)
+    db, _ = build_database([motions], params=DatabaseParams(threshold_m=0.03))
     db_path = root / "db.h5"
     write_database(db, db_path)
     prm = SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0, max_seconds=1.0)

@@ -7,7 +7,6 @@ mechanism (:mod:`posetrack_cli.interrupt`) in-process.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 import re
 import signal
@@ -24,8 +23,7 @@ from posetrack_cli import interrupt
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
 from posetrack.errors import Interrupted
 from posetrack.io.sequence import read_sequence, write_sequence
@@ -118,9 +116,7 @@ def db_and_sequence(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pat
     root = tmp_path_factory.mktemp("interrupt")
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=1.0), names=["walk", "kick"])
-    cfg = Config()
-    cfg = dataclasses.replace(cfg, database=dataclasses.replace(cfg.database, threshold_m=0.05))
-    db, _ = build_database([motions], cfg)
+    db, _ = build_database([motions], params=DatabaseParams(threshold_m=0.05))
     db_path = root / "db.h5"
     write_database(db, db_path)
     seq = synthesize(

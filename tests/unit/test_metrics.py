@@ -29,31 +29,31 @@ def _two_frames() -> tuple[np.ndarray, np.ndarray]:
 
 def test_eq7_is_total_error_over_total_visible_count() -> None:
     s = marker_error_stats(*_two_frames())
-    assert s["mean_error_mm"] == pytest.approx((10 + 30 + 50) / 3)  # 30 mm, not (20+50)/2
-    assert s["n_visible"] == 3
-    assert s["frame_error_mm"] == pytest.approx([20.0, 50.0])
+    assert s.stats.mean_error_mm == pytest.approx((10 + 30 + 50) / 3)  # 30 mm, not (20+50)/2
+    assert s.stats.n_visible == 3
+    assert list(s.frame_error_mm) == pytest.approx([20.0, 50.0])
 
 
 def test_spread_and_worst_frame() -> None:
     s = marker_error_stats(*_two_frames())
     # over the visible marker errors 10, 30, 50 mm
-    assert s["std_mm"] == pytest.approx(np.sqrt((400 + 0 + 400) / 3))
-    assert s["median_mm"] == pytest.approx(30.0)
-    assert s["p95_mm"] == pytest.approx(30 + 0.9 * 20)  # linear interpolation at 95 %
+    assert s.stats.std_mm == pytest.approx(np.sqrt((400 + 0 + 400) / 3))
+    assert s.stats.median_mm == pytest.approx(30.0)
+    assert s.stats.p95_mm == pytest.approx(30 + 0.9 * 20)  # linear interpolation at 95 %
     # over the per-frame means 20, 50 mm
-    assert s["frame_std_mm"] == pytest.approx(15.0)
-    assert s["worst_frame"] == 1
-    assert s["worst_frame_error_mm"] == pytest.approx(50.0)
-    assert s["within_share"] == pytest.approx(1.0)
+    assert s.stats.frame_std_mm == pytest.approx(15.0)
+    assert s.worst_frame == 1
+    assert s.worst_frame_error_mm == pytest.approx(50.0)
+    assert s.stats.within_share == pytest.approx(1.0)
 
 
 def test_within_share_and_frames_without_markers() -> None:
     err = np.array([[0.05, 0.12], [0.02, 0.03], [0.5, 0.5]])
     vis = np.array([[True, True], [True, True], [False, False]])
     s = marker_error_stats(err, vis)
-    assert s["within_share"] == pytest.approx(0.5)  # frame 2 has no visible marker
-    assert s["n_frames_with_markers"] == 2
-    assert s["frame_error_mm"][2] is None
+    assert s.stats.within_share == pytest.approx(0.5)  # frame 2 has no visible marker
+    assert s.stats.n_frames_with_markers == 2
+    assert s.frame_error_mm[2] is None
 
 
 def _targets() -> np.ndarray:
@@ -74,9 +74,9 @@ def test_feature_accuracy_assignment() -> None:
     ext[2, :5] = tgt[2]
     vis[2, 3] = False  # an invisible end-effector marker: frame excluded
     fa = feature_accuracy(ext, tgt, vis)
-    assert fa["frame_correct"] == [True, False, None]
-    assert fa["n_frames"] == 2 and fa["n_correct"] == 1
-    assert fa["share"] == pytest.approx(0.5)
+    assert fa.frame_correct == (True, False, None)
+    assert fa.n_frames == 2 and fa.n_correct == 1
+    assert fa.share == pytest.approx(0.5)
 
 
 def test_feature_accuracy_fewer_extrema_is_wrong() -> None:
@@ -84,7 +84,7 @@ def test_feature_accuracy_fewer_extrema_is_wrong() -> None:
     ext = np.full((1, 20, 3), np.nan)
     ext[0, :4] = tgt[0, :4]
     fa = feature_accuracy(ext, tgt, np.ones((1, 5), dtype=bool))
-    assert fa["frame_correct"] == [False]
+    assert fa.frame_correct == (False,)
 
 
 def test_timing_table() -> None:
@@ -101,11 +101,16 @@ def test_timing_table() -> None:
     assert tab["extrema"]["share"] == pytest.approx(6.0 / 16.0)
 
 
-def test_metric_plugins_have_unique_names() -> None:
+def test_metric_plugins_have_unique_names_and_fields() -> None:
     names = [m.name for m in METRICS]
     assert len(set(names)) == len(names)
+    summary = [f for m in METRICS for f in m.summary_fields]
+    assert len(set(summary)) == len(summary)  # each summary field has one owner
+    columns = [c for m in METRICS for c in m.columns]
+    assert len(set(columns)) == len(columns)
     for m in METRICS:
-        assert callable(m.compute) and callable(m.combine)
+        assert callable(m.eval_sequence) and callable(m.combine)
+        assert set(m.headline_fields) <= set(m.columns)
 
 
 # the five end effectors' markers (LFIN, RFIN, LTOE, RTOE and the four head markers)
@@ -164,8 +169,8 @@ def test_feature_accuracy_excludes_frames_with_a_target_outside_the_image() -> N
     ext = np.full((3, 20, 3), np.nan)
     ext[:, :5] = tgt[:, ::-1]  # every frame's extrema exact, in another order
     fa = feature_accuracy(ext, tgt, vis)
-    assert fa["frame_correct"] == [True, None, True]
-    assert fa["n_frames"] == 2 and fa["share"] == pytest.approx(1.0)
+    assert fa.frame_correct == (True, None, True)
+    assert fa.n_frames == 2 and fa.share == pytest.approx(1.0)
     # the plug-in: the same two frames, and it says why the third does not count
     res = TrackResult(
         sequence_name="ee",
@@ -181,10 +186,19 @@ def test_feature_accuracy_excludes_frames_with_a_target_outside_the_image() -> N
         tracked=np.ones(3, dtype=bool),
         timing_ms=np.zeros((3, len(STAGES))),
     )
-    out = FeatureAccuracy().compute(seq, res)
-    assert (out["n_frames"], out["n_correct"], out["n_outside_image"]) == (2, 2, 1)
+    out = FeatureAccuracy().eval_sequence(seq, res)
+    assert (out.n_frames, out.n_correct, out.n_outside_image) == (2, 2, 1)
+    assert out.targets == "markers"
     both = FeatureAccuracy().combine([out, out])
-    assert both["n_frames"] == 4 and both["n_outside_image"] == 2
+    assert both.n_frames == 4 and both.n_outside_image == 2
+    # the plain-dict form scripts use (benchmarks/accuracy.py)
+    assert FeatureAccuracy().compute(seq, res) == {
+        "share": 1.0,
+        "n_frames": 2,
+        "n_correct": 2,
+        "n_outside_image": 1,
+        "targets": "markers",
+    }
 
 
 def test_timing_leaves_out_the_first_frame_of_each_result() -> None:
@@ -210,10 +224,12 @@ def test_timing_leaves_out_the_first_frame_of_each_result() -> None:
             timing_ms=t,
         )
 
-    a = Timing().compute(None, result(1000.0, 1.0))  # type: ignore[arg-type]
-    b = Timing().compute(None, result(1000.0, 3.0))  # type: ignore[arg-type]
-    assert a["frames"] == 3
-    assert a["table"]["total"]["mean_ms"] == pytest.approx(len(STAGES) * 1.0)
+    a = Timing().eval_sequence(None, result(1000.0, 1.0))  # type: ignore[arg-type]
+    b = Timing().eval_sequence(None, result(1000.0, 3.0))  # type: ignore[arg-type]
+    assert a.frames == 3
+    assert a.table["total"]["mean_ms"] == pytest.approx(len(STAGES) * 1.0)
     both = Timing().combine([a, b])
-    assert both["table"]["total"]["mean_ms"] == pytest.approx(len(STAGES) * 2.0)
-    assert both["table"]["total"]["median_ms"] == pytest.approx(len(STAGES) * 2.0)
+    assert both.table["total"]["mean_ms"] == pytest.approx(len(STAGES) * 2.0)
+    assert both.table["total"]["median_ms"] == pytest.approx(len(STAGES) * 2.0)
+    # no sequence at all (an ablation's COMBINED row over no common sequence)
+    assert Timing().combine([]).table["total"]["mean_ms"] is None

@@ -414,7 +414,7 @@ def test_read_source_refuses(tmp_path: Path) -> None:
     (tmp_path / "x.c3d").write_text("")
     with pytest.raises(MocapFormatError, match="unknown motion file type"):
         read_source(tmp_path / "x.c3d")
-    with pytest.raises(MocapFormatError, match="cannot read"):
+    with pytest.raises(MocapFormatError, match="no such file"):
         read_source(tmp_path / "missing.bvh")
     with pytest.raises(MocapFormatError, match="units_m"):
         read_source(tmp_path / "missing.bvh", units_m=-1.0)

@@ -21,8 +21,7 @@ from PIL import Image
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
 from posetrack.errors import OutputError
 from posetrack.io.atomic import atomic_path, check_output_path, ensure_folder, output_folder
@@ -49,9 +48,7 @@ def inputs(tmp_path_factory: pytest.TempPathFactory) -> Inputs:
     root = tmp_path_factory.mktemp("out_errors")
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=0.5), names=["walk"])
-    cfg = Config()
-    cfg = dataclasses.replace(cfg, database=dataclasses.replace(cfg.database, threshold_m=0.05))
-    db, _ = build_database([motions], cfg)
+    db, _ = build_database([motions], params=DatabaseParams(threshold_m=0.05))
     write_database(db, root / "db.h5")
     seq = synthesize(
         procedural_as_motion("walk"),

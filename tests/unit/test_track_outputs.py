@@ -18,8 +18,7 @@ from click.testing import CliRunner
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
 from posetrack.io.result import ResultError, read_result, write_result
 from posetrack.io.sequence import Sequence, write_sequence
@@ -43,10 +42,7 @@ def kick(tmp_path_factory: pytest.TempPathFactory) -> tuple[Sequence, Path, Path
     write_sequence(seq, seq_path)
     motions = root / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=1.0))
-    cfg = dataclasses.replace(
-        Config(), database=dataclasses.replace(Config().database, threshold_m=0.08)
-    )
-    db, _ = build_database([motions], cfg)
+    db, _ = build_database([motions], params=DatabaseParams(threshold_m=0.08))
     db_path = root / "db.h5"
     write_database(db, db_path)
     return seq, seq_path, db_path

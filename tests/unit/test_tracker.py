@@ -11,8 +11,7 @@ from click.testing import CliRunner
 from posetrack_cli.main import cli
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.io.result import STAGES, read_result
 from posetrack.io.sequence import Sequence, write_sequence
@@ -28,10 +27,7 @@ from posetrack.tracking.tracker import TrackerParams, track_sequence
 def proc_db(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Path]:
     folder = tmp_path_factory.mktemp("motions")
     write_procedural_set(folder, ProceduralParams(seconds=8.0))
-    cfg = dataclasses.replace(
-        Config(), database=dataclasses.replace(Config().database, threshold_m=0.02)
-    )
-    db, _ = build_database([folder], cfg)
+    db, _ = build_database([folder], params=DatabaseParams(threshold_m=0.02))
     from posetrack.database.store import write_database
 
     path = folder / "db.h5"

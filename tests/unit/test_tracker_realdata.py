@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from posetrack.camera import camera_profile
-from posetrack.config import Config
 from posetrack.database.build import build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.io.sequence import Sequence, write_sequence
@@ -28,7 +27,7 @@ pytestmark = pytest.mark.realdata
 
 @pytest.fixture(scope="module")
 def train_db(cmu_dir: Path) -> PoseDatabase:
-    db, _ = build_database([cmu_dir / "train"], Config())
+    db, _ = build_database([cmu_dir / "train"])
     return db
 
 

@@ -13,8 +13,7 @@ import pytest
 from posetrack.body.ik import measure_skeleton
 from posetrack.body.skeleton import default_skeleton, forward_kinematics, theta_limits
 from posetrack.camera import camera_profile
-from posetrack.config import Config
-from posetrack.database.build import build_database
+from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence, read_sequence, write_sequence
@@ -42,10 +41,7 @@ SECONDS = 6.0
 def turn_setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Path, Sequence]:
     folder = tmp_path_factory.mktemp("turn")
     write_procedural_set(folder, ProceduralParams(seconds=6.0))
-    cfg = dataclasses.replace(
-        Config(), database=dataclasses.replace(Config().database, threshold_m=0.02)
-    )
-    db, _ = build_database([folder], cfg)
+    db, _ = build_database([folder], params=DatabaseParams(threshold_m=0.02))
     # walking on the spot while turning once round at 60°/s, then 2 s more facing the
     # camera again (so that the motion's mean heading, which the placement turns towards
     # the camera, is the heading it starts with)
