@@ -5,15 +5,18 @@ BIN     := $(VENV)/bin
 DATA    ?= $(if $(POSETRACK_DATA),$(POSETRACK_DATA),../shared/datasets)
 OUT     ?= results/demo
 
-.PHONY: install test lint bench bench-accuracy demo demo-quick baseline fetch-cmu clean
+.PHONY: install test test-fast lint bench bench-accuracy demo demo-quick baseline fetch-cmu clean
 
 $(BIN)/posetrack: pyproject.toml
 	$(PY) -m venv $(VENV) && $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev]' && touch $@
 
 install: $(BIN)/posetrack  ## virtual environment + editable install + dev tools
 
-test: install  ## the whole test suite
+test: install  ## the whole test suite (unit, realdata, e2e, fuzz and the doctests)
 	$(BIN)/pytest -q
+
+test-fast: install  ## the unit tests without the slow ones (under 30 s)
+	$(BIN)/pytest -q tests/unit -m "not slow"
 
 lint: install  ## ruff + mypy
 	$(BIN)/ruff check posetrack cli tests benchmarks && $(BIN)/mypy

@@ -450,3 +450,20 @@ def test_rendered_noisy_few_mixed_pixels_survive(
         assert n_surviving < 0.03 * n_mixed
         assert n_surviving < 0.01 * n_cloud
         assert min(coverage) > 0.84
+
+
+def test_a_depth_image_of_another_shape_is_a_posetrack_error() -> None:
+    """Issue 10: ``prepare`` and ``back_project`` raise the project's error class (also a
+    ValueError), which the command line turns into one line."""
+    from posetrack.camera import back_project
+    from posetrack.errors import ImageShapeError, PosetrackError
+
+    cam = Camera(8, 6, 10.0, 10.0, 4.0, 3.0, 30.0, "z")
+    bad = np.full((5, 8), 2.0)
+    with pytest.raises(ImageShapeError, match=r"depth image shape \(5, 8\)") as ei:
+        prepare(bad, np.full((6, 8), 3.0), cam)
+    assert isinstance(ei.value, PosetrackError) and isinstance(ei.value, ValueError)
+    with pytest.raises(ImageShapeError, match="background shape"):
+        prepare(np.full((6, 8), 2.0), bad, cam)
+    with pytest.raises(ImageShapeError):
+        back_project(bad, cam)

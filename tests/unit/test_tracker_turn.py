@@ -33,6 +33,10 @@ from posetrack.tracking.lookup import (
 from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, track_sequence
 from posetrack.tracking.viewdir import ViewDirParams
 
+# over 5 s each on this machine (module fixtures that render and track)
+pytestmark = pytest.mark.slow
+
+
 FPS = 30.0
 SECONDS = 6.0
 

@@ -23,6 +23,10 @@ from posetrack.synth.synthesize import SynthParams, synthesize
 from posetrack.tracking.tracker import TrackerParams, track_sequence
 
 
+# over 5 s each on this machine (module fixtures that render and track)
+pytestmark = pytest.mark.slow
+
+
 @pytest.fixture(scope="module")
 def proc_db(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Path]:
     folder = tmp_path_factory.mktemp("motions")

@@ -91,6 +91,7 @@ def test_manifest_lists_all_files(cmu_dir: Path) -> None:
     assert files == on_disk
 
 
+@pytest.mark.slow
 def test_frame_counts(cmu_dir: Path, loaded: dict[str, SourceMotion]) -> None:
     for rel, frames in _manifest(cmu_dir).items():
         s = loaded[rel]
@@ -152,6 +153,7 @@ def test_positions_plausible(loaded: dict[str, SourceMotion]) -> None:
             assert np.median(s.joints_m[:, J["head"], 1] - s.joints_m[:, J["pelvis"], 1]) > 0.3, rel
 
 
+@pytest.mark.slow
 def test_reading_train_gives_every_frame(cmu_dir: Path) -> None:
     """All of train/: 13 AMC, 14,532 frames (its speed is measured by benchmarks/run.py)."""
     amcs = sorted((cmu_dir / "train").rglob("*.amc"))

@@ -7,26 +7,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from posetrack.database.build import build_database, poses_from_motions
+from posetrack.database.build import InputPoses
 from posetrack.database.normalize import pose_distance
 from posetrack.database.sampling import min_pairwise_distance, nearest_distances
 from posetrack.database.store import PoseDatabase, read_database, write_database
 
-pytestmark = pytest.mark.realdata
+pytestmark = [pytest.mark.realdata, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
 def train_build(
-    cmu_dir: Path, tmp_path_factory: pytest.TempPathFactory
-) -> tuple[PoseDatabase, object, Path]:
-    poses = poses_from_motions([cmu_dir / "train"])
-    db, _ = build_database([cmu_dir / "train"], command="test")
+    train_poses: InputPoses, train_db: PoseDatabase, tmp_path_factory: pytest.TempPathFactory
+) -> tuple[PoseDatabase, InputPoses, Path]:
+    """The database of train/ (read once per run, tests/realdata/conftest.py), its input
+    poses and the database written to a file."""
     out = tmp_path_factory.mktemp("db") / "train.h5"
-    write_database(db, out)
-    return db, poses, out
+    write_database(train_db, out)
+    return train_db, train_poses, out
 
 
-def test_every_input_pose_is_covered(train_build: tuple[PoseDatabase, object, Path]) -> None:
+def test_every_input_pose_is_covered(train_build: tuple[PoseDatabase, InputPoses, Path]) -> None:
     db, poses, _ = train_build
     # the MANIFEST frame total, and as many mirrored poses
     assert db.n_input_poses == poses.joints_m.shape[0] == 2 * 14_532
@@ -36,7 +36,7 @@ def test_every_input_pose_is_covered(train_build: tuple[PoseDatabase, object, Pa
     assert near.max() == pytest.approx(db.coverage_m, abs=1e-12)
 
 
-def test_selected_poses_are_apart(train_build: tuple[PoseDatabase, object, Path]) -> None:
+def test_selected_poses_are_apart(train_build: tuple[PoseDatabase, InputPoses, Path]) -> None:
     db, _, _ = train_build
     dmin, a, b = min_pairwise_distance(db.joints_m)
     assert dmin >= db.threshold_m
@@ -46,7 +46,7 @@ def test_selected_poses_are_apart(train_build: tuple[PoseDatabase, object, Path]
     assert 0.4 < db.n_mirrored / db.size < 0.6
 
 
-def test_normalised_frame(train_build: tuple[PoseDatabase, object, Path]) -> None:
+def test_normalised_frame(train_build: tuple[PoseDatabase, InputPoses, Path]) -> None:
     db, _, _ = train_build
     np.testing.assert_allclose(db.joints_m[:, 0], 0.0, atol=1e-12)  # pelvis at origin
     assert np.all(db.theta[:, 0:4] == 0.0)  # no root translation, no heading
@@ -65,7 +65,7 @@ def test_normalised_frame(train_build: tuple[PoseDatabase, object, Path]) -> Non
 
 
 def test_kdtree_equals_brute_force_on_real_features(
-    train_build: tuple[PoseDatabase, object, Path],
+    train_build: tuple[PoseDatabase, InputPoses, Path],
 ) -> None:
     _, _, path = train_build
     db = read_database(path)  # the kd-tree is built on load
@@ -77,7 +77,7 @@ def test_kdtree_equals_brute_force_on_real_features(
     np.testing.assert_allclose(np.take_along_axis(brute, i, axis=1), d, rtol=1e-12)
 
 
-def test_provenance_hashes_every_input(train_build: tuple[PoseDatabase, object, Path]) -> None:
+def test_provenance_hashes_every_input(train_build: tuple[PoseDatabase, InputPoses, Path]) -> None:
     db, _, _ = train_build
     inputs = db.provenance["inputs"]
     names = sorted(Path(x["path"]).name for x in inputs)

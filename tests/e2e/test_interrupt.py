@@ -92,6 +92,7 @@ def _check_one_line(stderr: str) -> str:
     return said[0]
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_synth(tmp_path: Path) -> None:
     motions = tmp_path / "motions"
     write_procedural_set(motions, ProceduralParams(seconds=4.0), names=["kick", "walk"])
@@ -132,6 +133,7 @@ def db_and_sequence(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Pat
     return db_path, seq_path
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_track(tmp_path: Path, db_and_sequence: tuple[Path, Path]) -> None:
     db_path, seq_path = db_and_sequence
     out = tmp_path / "res"

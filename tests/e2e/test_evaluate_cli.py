@@ -22,6 +22,10 @@ from posetrack.synth.sensor import SensorParams
 from posetrack.synth.suites import procedural_as_motion
 from posetrack.synth.synthesize import SynthParams, synthesize
 
+# over 5 s each on this machine (module fixtures that render and track)
+pytestmark = pytest.mark.slow
+
+
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

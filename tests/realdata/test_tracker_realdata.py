@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from posetrack.camera import camera_profile
-from posetrack.database.build import build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.io.sequence import Sequence, write_sequence
 from posetrack.mocap.load import load_motion
@@ -22,13 +21,7 @@ from posetrack.synth.sensor import SensorParams, sensor_profile
 from posetrack.synth.synthesize import SynthParams, synthesize
 from posetrack.tracking.tracker import TrackerParams, track_sequence
 
-pytestmark = pytest.mark.realdata
-
-
-@pytest.fixture(scope="module")
-def train_db(cmu_dir: Path) -> PoseDatabase:
-    db, _ = build_database([cmu_dir / "train"])
-    return db
+pytestmark = [pytest.mark.realdata, pytest.mark.slow]
 
 
 def _eq7_m(res: object, seq: Sequence) -> float:

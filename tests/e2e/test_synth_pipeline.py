@@ -185,6 +185,7 @@ def test_suites_are_as_documented() -> None:
     assert len(SUITES["quick"]) == 2
 
 
+@pytest.mark.slow
 def test_cli_synth_procedural_suite(runner: CliRunner, tmp_path: Path) -> None:
     out = tmp_path / "seq"
     r = runner.invoke(cli, ["synth", "--suite", "procedural", "--out", str(out), "-q"])
@@ -222,6 +223,7 @@ def test_cli_synth_motion_files(runner: CliRunner, tmp_path: Path) -> None:
     assert r.exit_code == 2 and "heading_deg must be within" in r.output
 
 
+@pytest.mark.slow
 def test_cli_synth_same_seed_same_bytes(runner: CliRunner, tmp_path: Path) -> None:
     out = tmp_path / "s"
     args = ["synth", "--suite", "procedural", "--out", str(out), "--seed", "5", "-q"]
