@@ -38,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from posetrack import __version__
+from posetrack.io.atomic import write_text_atomic
 from posetrack.provenance import git_revision
 
 MODES = ("hybrid", "local", "db")
@@ -433,9 +434,7 @@ def main(argv: list[str] | None = None) -> int:
         name = f"accuracy-{args.tag}" if args.tag else "accuracy"
         args.out.mkdir(parents=True, exist_ok=True)
         target = args.out / f"{name}.json"
-        tmp = target.with_suffix(".json.tmp")
-        tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-        os.replace(tmp, target)
+        write_text_atomic(target, json.dumps(data, indent=1, sort_keys=True) + "\n")
         _print_summary(data)
         print(f"accuracy: {target} ({data['total_wall_s']:.0f} s)", file=sys.stderr)
     finally:

@@ -38,11 +38,11 @@ def _machine() -> dict[str, Any]:
 
 
 def _write(out_dir: Path, name: str, data: dict[str, Any]) -> Path:
+    from posetrack.io.atomic import write_text_atomic
+
     out_dir.mkdir(parents=True, exist_ok=True)
     p = out_dir / f"{name}.json"
-    tmp = p.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1, sort_keys=True) + "\n")
-    os.replace(tmp, p)
+    write_text_atomic(p, json.dumps(data, indent=1, sort_keys=True) + "\n")
     return p
 
 

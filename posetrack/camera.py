@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from posetrack.errors import ConfigError
+from posetrack.errors import ConfigError, ImageShapeError
 
 FloatArray = NDArray[np.float64]
 DepthKind = Literal["radial", "z"]
@@ -233,7 +233,9 @@ def back_project(
     """
     d = np.asarray(depth_m, dtype=np.float64)
     if d.shape[-2:] != camera.shape:
-        raise ValueError(f"depth image shape {d.shape[-2:]} is not the camera's {camera.shape}")
+        raise ImageShapeError(
+            f"depth image shape {d.shape[-2:]} is not the camera's {camera.shape}"
+        )
     k = kind if kind is not None else camera.depth_kind
     rays = ray_directions(camera, unit=(k == "radial"))
     out: FloatArray = d[..., None] * rays

@@ -32,7 +32,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from posetrack.errors import MocapFormatError, PosetrackError
+from posetrack.errors import FetchError, MocapFormatError
 from posetrack.io.atomic import atomic_path
 from posetrack.mocap.amc import read_amc
 from posetrack.mocap.asf import read_asf
@@ -67,10 +67,6 @@ CMU_FILES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
 )
 
 _CHUNK = 64 * 1024
-
-
-class FetchError(PosetrackError):
-    """A file could not be downloaded or does not parse (one line naming it)."""
 
 
 @dataclass(frozen=True)

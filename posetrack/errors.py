@@ -14,6 +14,9 @@ __all__ = [
     "DatabaseError",
     "DepthImportError",
     "EvaluationError",
+    "FetchError",
+    "FrameRangeError",
+    "ImageShapeError",
     "InputFileError",
     "Interrupted",
     "MocapFormatError",
@@ -131,3 +134,19 @@ class EvaluationError(InputFileError):
 
 class ReportError(InputFileError):
     """An evaluation report is unreadable or lacks a required key."""
+
+
+class FetchError(PosetrackError):
+    """A file could not be downloaded or does not parse (one line naming it)."""
+
+
+class FrameRangeError(PosetrackError):
+    """A frame range that is malformed or outside the result's frames."""
+
+
+class ImageShapeError(PosetrackError, ValueError):
+    """A depth image (or background) whose shape does not fit the camera it is used with.
+
+    It is a :class:`ValueError` too, so that callers that catch the programming error
+    still do; the command line reports it as one line.
+    """

@@ -36,7 +36,12 @@ from posetrack.body.mesh import build_mesh
 from posetrack.body.skeleton import PARENTS
 from posetrack.camera import Camera, back_project, project
 from posetrack.database.store import PoseDatabase, read_database
-from posetrack.errors import DatabaseError, OutputError, PosetrackError, SequenceError
+from posetrack.errors import (
+    DatabaseError,
+    FrameRangeError,
+    OutputError,
+    SequenceError,
+)
 from posetrack.io.atomic import atomic_path
 from posetrack.io.result import TrackResult
 from posetrack.io.sequence import Sequence, SequenceReader
@@ -61,10 +66,6 @@ __all__ = [
 #: A pixel is foreground when it is this much nearer than the background, metres.
 FOREGROUND_M = 0.05
 _MAX_CLOUD_POINTS = 4000
-
-
-class FrameRangeError(PosetrackError):
-    """A frame range that is malformed or outside the result's frames."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -102,7 +102,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posetrack.camera import Camera
-from posetrack.errors import ConfigError
+from posetrack.errors import ConfigError, ImageShapeError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -574,7 +574,7 @@ def _half_camera(camera: Camera) -> Camera:
     """``Camera.scaled(0.5)`` of the camera cropped to even width and height."""
     w2, h2 = camera.width // 2, camera.height // 2
     if w2 < 1 or h2 < 1:
-        raise ValueError(f"a {camera.width}x{camera.height} image has no half resolution")
+        raise ImageShapeError(f"a {camera.width}x{camera.height} image has no half resolution")
     even = camera
     if (2 * w2, 2 * h2) != (camera.width, camera.height):
         even = replace(camera, width=2 * w2, height=2 * h2)
@@ -646,9 +646,9 @@ def prepare(
     d = np.ascontiguousarray(depth_m, dtype=np.float64)
     b = np.ascontiguousarray(background_m, dtype=np.float64)
     if d.shape != camera.shape:
-        raise ValueError(f"depth image shape {d.shape} is not the camera's {camera.shape}")
+        raise ImageShapeError(f"depth image shape {d.shape} is not the camera's {camera.shape}")
     if b.shape != camera.shape:
-        raise ValueError(f"background shape {b.shape} is not the camera's {camera.shape}")
+        raise ImageShapeError(f"background shape {b.shape} is not the camera's {camera.shape}")
 
     mask = _contour(d, _foreground(d, b, float(prm.margin_m), float(prm.max_range_m)), prm)
     z = _to_z(d, mask, camera.depth_kind == "radial", camera.fx, camera.fy, camera.cx, camera.cy)
