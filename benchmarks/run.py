@@ -16,7 +16,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from posetrack import __version__
 from posetrack.database.build import DatabaseParams, poses_from_motions
@@ -159,7 +159,7 @@ def bench_synth(cmu: Path, out_dir: Path) -> dict[str, Any]:
     return data
 
 
-def _reference_refine_ms(path: Path, db: Any, resolution: str) -> float:
+def _reference_refine_ms(path: Path, db: Any, resolution: Literal["full", "half"]) -> float:
     """Median wall time of one fixed call, for comparing runs on a machine whose speed
     varies (a shared host): 6 local-optimisation iterations from the model's neutral
     pose placed at the cloud's centroid, on frame 10 of ``path``, ms (30 repeats)."""
@@ -176,7 +176,7 @@ def _reference_refine_ms(path: Path, db: Any, resolution: str) -> float:
 
     seq = read_sequence(path)
     assert seq.depth_m is not None
-    prm = TrackerParams(resolution=resolution)  # type: ignore[arg-type]
+    prm = TrackerParams(resolution=resolution)
     tr = Tracker(db, prm)
     fr = prepare(
         seq.depth_m[10], seq.background_m, seq.camera, replace(prm.prep, resolution=prm.resolution)
@@ -235,7 +235,8 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
         try:
             # warm-up: numba compilation and the lookup index of the database
             Tracker(db, TrackerParams())
-            for res_name in ("full", "half"):
+            resolutions: tuple[Literal["full", "half"], ...] = ("full", "half")
+            for res_name in resolutions:
                 t0 = time.perf_counter()
                 track_sequence(paths[0], db, TrackerParams(resolution=res_name))
                 warm = time.perf_counter() - t0

@@ -22,7 +22,6 @@ from posetrack.synth.suites import procedural_as_motion
 from posetrack.synth.synthesize import SynthParams, synthesize
 from posetrack.tracking.tracker import TrackerParams, track_sequence
 
-
 # over 5 s each on this machine (module fixtures that render and track)
 pytestmark = pytest.mark.slow
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 import pytest
 
@@ -206,6 +208,9 @@ def test_timing_leaves_out_the_first_frame_of_each_result() -> None:
     compilation): 1,000 ms there must not reach the mean."""
     from posetrack.evaluation.metrics import Timing
 
+    # the timing metric reads only the result; no sequence is needed
+    NO_SEQUENCE = cast(Sequence, None)
+
     def result(first_ms: float, rest_ms: float) -> TrackResult:
         t = np.full((4, len(STAGES)), rest_ms)
         t[0] = first_ms
@@ -224,8 +229,8 @@ def test_timing_leaves_out_the_first_frame_of_each_result() -> None:
             timing_ms=t,
         )
 
-    a = Timing().eval_sequence(None, result(1000.0, 1.0))  # type: ignore[arg-type]
-    b = Timing().eval_sequence(None, result(1000.0, 3.0))  # type: ignore[arg-type]
+    a = Timing().eval_sequence(NO_SEQUENCE, result(1000.0, 1.0))
+    b = Timing().eval_sequence(NO_SEQUENCE, result(1000.0, 3.0))
     assert a.frames == 3
     assert a.table["total"]["mean_ms"] == pytest.approx(len(STAGES) * 1.0)
     both = Timing().combine([a, b])
