@@ -113,11 +113,14 @@ def _toml_value(v: Any) -> str:
 def _tracker_params(config: Path | None, mode: str) -> Any:
     from posetrack.config import load_config
     from posetrack.params import params_from_mapping
-    from posetrack.tracking.tracker import TrackerParams
+    from posetrack.tracking.tracker import TrackerLoopParams, TrackerParams
 
     cfg = load_config(config)
-    return params_from_mapping(
-        TrackerParams, {"mode": mode}, where="--modes", base=cfg.tracker_params
+    base: TrackerParams = cfg.tracker_params
+    return base.with_loop(
+        mode=params_from_mapping(
+            TrackerLoopParams, {"mode": mode}, where="--modes", base=base.loop
+        ).mode
     )
 
 
@@ -168,7 +171,7 @@ def _track_task(args: tuple[str, str, str, str | None, str]) -> str:
     seq_path, db_path, mode, config, out_path = args
     params = _tracker_params(None if config is None else Path(config), mode)
     res = track_sequence(
-        seq_path, read_database(db_path), params, config={"tracker": dataclasses.asdict(params)}
+        seq_path, read_database(db_path), params, config={"tracker": params.as_record()}
     )
     write_result(res, out_path)
     return out_path

@@ -176,10 +176,13 @@ def _reference_refine_ms(path: Path, db: Any, resolution: Literal["full", "half"
 
     seq = read_sequence(path)
     assert seq.depth_m is not None
-    prm = TrackerParams(resolution=resolution)
+    prm = TrackerParams.of(resolution=resolution)
     tr = Tracker(db, prm)
     fr = prepare(
-        seq.depth_m[10], seq.background_m, seq.camera, replace(prm.prep, resolution=prm.resolution)
+        seq.depth_m[10],
+        seq.background_m,
+        seq.camera,
+        replace(prm.prep, resolution=prm.loop.resolution),
     )
     tree = cKDTree(fr.cloud_w)
     theta = np.zeros(N_DOF)
@@ -238,12 +241,12 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
             resolutions: tuple[Literal["full", "half"], ...] = ("full", "half")
             for res_name in resolutions:
                 t0 = time.perf_counter()
-                track_sequence(paths[0], db, TrackerParams(resolution=res_name))
+                track_sequence(paths[0], db, TrackerParams.of(resolution=res_name))
                 warm = time.perf_counter() - t0
                 timing = []
                 iters = []
                 for p in paths:
-                    r = track_sequence(p, db, TrackerParams(resolution=res_name))
+                    r = track_sequence(p, db, TrackerParams.of(resolution=res_name))
                     timing.append(r.timing_ms[1:][r.tracked[1:]])
                     iters.append(r.extra["localopt_iterations"][1:][r.tracked[1:]])
                 t = np.concatenate(timing)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from pathlib import Path
 
@@ -51,7 +50,7 @@ def bench_extrema(
     """Measure the incremental and the restart Dijkstra per extremum on SEQUENCE frames."""
     check_output_path(out_path)
     params = config_with_flags(config).tracker_params  # --resolution over the file
-    conf = {"tracker": dataclasses.asdict(params)}
+    conf = {"tracker": params.as_record()}
     data = run_bench(
         sequence, params, frames=frames, repeats=repeats, command=command_line(), config=conf
     )

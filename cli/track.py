@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import click
@@ -93,17 +92,17 @@ def track(
                 "(their results would overwrite each other)"
             )  # fmt: skip
         taken[name] = f
-        out = out_dir / result_name(name, params.mode, params.resolution)
+        out = out_dir / result_name(name, params.loop.mode, params.loop.resolution)
         if out.exists() and not overwrite:
             raise ResultError(out, "exists already; use --overwrite to replace it")
     db = read_database(db_path)
-    conf = {"tracker": dataclasses.asdict(params)}
+    conf = {"tracker": params.as_record()}
     interrupt.expect_outputs(len(files), "results", out_dir)
     with output_folder(out_dir), ClickProgress(enabled=not quiet) as bar:
         for f in files:
             prov = make_provenance(command=command_line(), config=conf, inputs=[f, db_path])
             res = track_sequence(f, db, params, progress=bar, provenance=prov, config=conf)
-            out = out_dir / result_name(res.sequence_name, params.mode, params.resolution)
+            out = out_dir / result_name(res.sequence_name, params.loop.mode, params.loop.resolution)
             write_result(res, out, overwrite=overwrite)
             interrupt.output_written(out)
             share = float((res.winner == 1).sum()) / max(1, int(res.tracked.sum()))
@@ -112,7 +111,7 @@ def track(
                 f"database won {100 * share:.1f} %, "
                 f"{res.timing_ms.sum(axis=1).mean():.1f} ms/frame"
             )
-            warning = untracked_warning(res, params.min_points)
+            warning = untracked_warning(res, params.loop.min_points)
             if warning:
                 click.echo(f"warning: {out}: {warning}", err=True)
 

@@ -74,7 +74,7 @@ class Config:
     def tracker_params(self) -> TrackerParams:
         """The tracker's parameters with every stage's."""
         return TrackerParams(
-            **self.tracker.as_kwargs(),
+            loop=self.tracker,
             prep=self.prep,
             viewdir=self.viewdir,
             extrema=self.extrema,

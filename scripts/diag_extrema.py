@@ -96,7 +96,7 @@ def paper_extrema(base: ExtremaParams) -> ExtremaParams:
 
 def builtin_variants(tracker: TrackerParams) -> dict[str, Variant]:
     """The four built-in variants (module docstring), at the tracker's resolution."""
-    prep_new = dataclasses.replace(tracker.prep, resolution=tracker.resolution)
+    prep_new = dataclasses.replace(tracker.prep, resolution=tracker.loop.resolution)
     prep_old = dataclasses.replace(prep_new, contour="erode")
     ext_new = tracker.extrema
     ext_old = paper_extrema(ext_new)
@@ -112,7 +112,7 @@ def config_variant(path: Path) -> Variant:
     """A variant from a configuration file."""
     cfg = load_config(path)
     tp = cfg.tracker_params
-    return dataclasses.replace(tp.prep, resolution=tp.resolution), tp.extrema
+    return dataclasses.replace(tp.prep, resolution=tp.loop.resolution), tp.extrema
 
 
 def segment_distance(points: FloatArray, a: FloatArray, b: FloatArray) -> FloatArray:

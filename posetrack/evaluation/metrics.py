@@ -744,7 +744,7 @@ def no_person_frames(result: TrackResult, min_points: int | None = None) -> Bool
         else:  # an older result: the tracker's default (imported here only)
             from posetrack.tracking.tracker import TrackerParams
 
-            min_points = TrackerParams().min_points
+            min_points = TrackerParams().loop.min_points
     out: BoolArray = ~np.asarray(result.tracked, dtype=bool) & (np.asarray(n_pts) < min_points)
     return out
 

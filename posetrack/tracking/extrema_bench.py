@@ -213,8 +213,8 @@ def bench_extrema(
     """Nodes visited and time for the n-th extremum over frames of a sequence (Fig. 3).
 
     ``frames`` frames evenly spaced over the sequence are prepared as the tracker does
-    (``params.prep`` at ``params.resolution``) and measured with
-    :func:`extrema_cost_per_n`; frames with fewer than ``params.min_points`` points are
+    (``params.prep`` at ``params.loop.resolution``) and measured with
+    :func:`extrema_cost_per_n`; frames with fewer than ``params.loop.min_points`` points are
     skipped.  The per-n numbers are means over the frames that reach that n.
 
     Parameters
@@ -240,7 +240,7 @@ def bench_extrema(
     prm = params if params is not None else TrackerParams()
     if frames < 1:
         raise ValueError(f"frames must be >= 1, got {frames}")
-    prep = dataclasses.replace(prm.prep, resolution=prm.resolution)
+    prep = dataclasses.replace(prm.prep, resolution=prm.loop.resolution)
     per_frame: list[ExtremaCost] = []
     used: list[int] = []
     with SequenceReader(sequence_path) as reader:
@@ -249,7 +249,7 @@ def bench_extrema(
         picks = np.unique(np.linspace(0, f - 1, min(f, frames)).round().astype(np.int64))
         for k in picks:
             fr = prepare(reader.read_frame(int(k)), seq.background_m, seq.camera, prep)
-            if fr.n_points < max(prm.min_points, 2):
+            if fr.n_points < max(prm.loop.min_points, 2):
                 continue
             per_frame.append(
                 extrema_cost_per_n(
@@ -264,7 +264,7 @@ def bench_extrema(
         kind="posetrack-extrema-cost",
         sequence=seq.name,
         sequence_file=str(sequence_path),
-        resolution=prm.resolution,
+        resolution=prm.loop.resolution,
         frames=used,
         n=list(range(1, n_max + 1)),
         incremental_visits=inc,

@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Iterator, Mapping
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any, Literal
 
@@ -73,41 +73,6 @@ _LEVEL_RATE = 0.1  # smoothing rate of the running score level (``reinit_margin_
 @dataclass(frozen=True)
 class TrackerLoopParams:
     """The tracker loop's own parameters (the ``[tracker]`` table of a config file).
-
-    Attributes
-    ----------
-    mode, resolution, min_points, auto_scale, scale_frames, db_extra_iterations
-    restart_candidates, restart_both_signs, restart_screen_iterations, restart_refine_top
-    reinit_vote_m, reinit_margin_m, temporal_weight, predict_weight
-        As in :class:`TrackerParams`.
-    """
-
-    mode: Mode = "hybrid"
-    resolution: Literal["full", "half"] = "full"
-    min_points: int = 150
-    auto_scale: bool = False
-    scale_frames: int = 30
-    db_extra_iterations: int = 8
-    restart_candidates: int = 8
-    restart_both_signs: bool = False
-    restart_screen_iterations: int = 2
-    restart_refine_top: int = 2
-    reinit_vote_m: float = 0.095
-    reinit_margin_m: float = 0.02
-    temporal_weight: float = 0.0
-    predict_weight: float = 0.0
-
-    def __post_init__(self) -> None:
-        TrackerParams(**self.as_kwargs())
-
-    def as_kwargs(self) -> dict[str, Any]:
-        """The fields as keyword arguments of :class:`TrackerParams`."""
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-
-@dataclass(frozen=True)
-class TrackerParams:
-    """Parameters of the tracker loop and all its stages.
 
     Attributes
     ----------
@@ -185,7 +150,6 @@ class TrackerParams:
         tracked; 0 starts from ``θ_{t-1}`` (the paper), and the default: 0.5 measured
         2 mm worse on the standard suite (seeds 0, 1; noise level), although from the
         true previous pose it brings a jump frame 4 mm closer (43 → 39 mm joint error).
-    prep, viewdir, extrema, lookup, localopt : stage parameters
     """
 
     mode: Mode = "hybrid"
@@ -202,11 +166,6 @@ class TrackerParams:
     reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
     predict_weight: float = 0.0
-    prep: PrepParams = field(default_factory=PrepParams)
-    viewdir: ViewDirParams = field(default_factory=ViewDirParams)
-    extrema: ExtremaParams = field(default_factory=ExtremaParams)
-    lookup: LookupParams = field(default_factory=LookupParams)
-    localopt: LocalOptParams = field(default_factory=LocalOptParams)
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -242,6 +201,44 @@ class TrackerParams:
             )
         if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
             raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
+
+
+@dataclass(frozen=True)
+class TrackerParams:
+    """Parameters of the tracker: its loop's and every stage's.
+
+    Attributes
+    ----------
+    loop : TrackerLoopParams
+        The loop's own (mode, resolution, re-initialisation, ...).
+    prep, viewdir, extrema, lookup, localopt : stage parameters
+    """
+
+    loop: TrackerLoopParams = field(default_factory=TrackerLoopParams)
+    prep: PrepParams = field(default_factory=PrepParams)
+    viewdir: ViewDirParams = field(default_factory=ViewDirParams)
+    extrema: ExtremaParams = field(default_factory=ExtremaParams)
+    lookup: LookupParams = field(default_factory=LookupParams)
+    localopt: LocalOptParams = field(default_factory=LocalOptParams)
+
+    @classmethod
+    def of(cls, **loop_fields: Any) -> TrackerParams:
+        """Default stages and a loop with ``loop_fields`` changed, e.g. ``of(mode="local")``."""
+        return cls(loop=TrackerLoopParams(**loop_fields))
+
+    def with_loop(self, **loop_fields: Any) -> TrackerParams:
+        """A copy with ``loop_fields`` of the loop changed."""
+        return replace(self, loop=replace(self.loop, **loop_fields))
+
+    def as_record(self) -> dict[str, Any]:
+        """The parameters as results record them (``config["tracker"]``): the loop's
+        fields, then one table per stage, as the ``[tracker]`` table and the stage tables
+        of a configuration file."""
+        out = asdict(self.loop)
+        for f in fields(self):
+            if f.name != "loop":
+                out[f.name] = asdict(getattr(self, f.name))
+        return out
 
 
 @dataclass(frozen=True)
@@ -323,13 +320,13 @@ class Tracker:
         self.corr_model = SkinModel.build(self.skeleton, self.mesh, self.corr_ids)
         self.ee_model = SkinModel.build(self.skeleton, self.mesh, self.ee_ids)
         self.view = ViewDirectionFilter(params.viewdir)
-        self.prep = replace(params.prep, resolution=params.resolution)
+        self.prep = replace(params.prep, resolution=params.loop.resolution)
         self.db_localopt = replace(
-            params.localopt, iterations=params.localopt.iterations + params.db_extra_iterations
+            params.localopt, iterations=params.localopt.iterations + params.loop.db_extra_iterations
         )
         self.screen_localopt = (
-            replace(params.localopt, iterations=params.restart_screen_iterations)
-            if params.restart_screen_iterations > 0
+            replace(params.localopt, iterations=params.loop.restart_screen_iterations)
+            if params.loop.restart_screen_iterations > 0
             else None
         )
         rest = self.mesh.rest_vertices_m
@@ -460,7 +457,7 @@ class Tracker:
         """
         frame = prepare(depth_m, background_m, camera, self.prep)
         n = int(frame.cloud_w.shape[0])
-        if n < self.params.min_points:
+        if n < self.params.loop.min_points:
             clock.lap("prep")
             return n
         cloud = frame.cloud_w
@@ -477,7 +474,7 @@ class Tracker:
 
     def _local_hypothesis(self, obs: _Observation) -> FloatArray | None:
         """θ^LocOpt_t: the previous pose refined against this frame (§3.1); none in db mode."""
-        if self.params.mode == "db":
+        if self.params.loop.mode == "db":
             return None
         start = self._predicted_start()
         return self._refine_on(start, obs.tree, obs.cloud_w, self.params.localopt)
@@ -497,7 +494,7 @@ class Tracker:
     ) -> tuple[int, FloatArray, tuple[float, float]] | None:
         """A first frame (or one after a lost track): the best database candidate."""
         best = self._best_candidate(
-            scene, heading, clock, both_signs=self.params.restart_both_signs
+            scene, heading, clock, both_signs=self.params.loop.restart_both_signs
         )
         if best is None:
             return None
@@ -507,7 +504,7 @@ class Tracker:
         return 1, best[1], (float("nan"), best[0])
 
     def _remember(self, final: FloatArray, extrema5_w: FloatArray) -> None:
-        if self.params.temporal_weight > 0.0:  # the joints feed only the temporal term
+        if self.params.loop.temporal_weight > 0.0:  # the joints feed only the temporal term
             joints, _ = self.corr_model.kinematics(final)
             self.prev2_joints = self.prev_joints if self.prev_tracked else None
             self.prev_joints = joints
@@ -520,7 +517,7 @@ class Tracker:
         """The local hypothesis' start pose (``predict_weight``)."""
         prev = self.prev_theta
         assert prev is not None
-        w = self.params.predict_weight
+        w = self.params.loop.predict_weight
         if w <= 0.0 or self.prev2_theta is None:
             return prev
         step = prev - self.prev2_theta
@@ -532,7 +529,7 @@ class Tracker:
         """Eq. 4 + eq. 5 of a pose, plus the temporal term when asked."""
         verts = self.all_model.skin(theta)
         sc = hypothesis_score(verts[self.corr_ids], verts, scene.extrema_w, scene.tree)
-        w = self.params.temporal_weight
+        w = self.params.loop.temporal_weight
         if temporal and w > 0.0 and self.prev_joints is not None:
             pred = self.prev_joints
             if self.prev2_joints is not None:
@@ -574,10 +571,10 @@ class Tracker:
             headings += [wrap_angle(h + math.pi) for h in headings]
         out: list[LookupResult] = []
         for h in headings:
-            out.extend(self._lookup(scene, h, previous=False, n=prm.restart_candidates))
+            out.extend(self._lookup(scene, h, previous=False, n=prm.loop.restart_candidates))
         if with_previous and self.prev_theta is not None:
             seen = {c.index for c in out}
-            prev = self._lookup(scene, heading, previous=True, n=prm.restart_candidates)
+            prev = self._lookup(scene, heading, previous=True, n=prm.loop.restart_candidates)
             out.extend(c for c in prev if c.index not in seen)
         return out
 
@@ -616,13 +613,13 @@ class Tracker:
             return None
         starts = [c.theta_w for c in cands]
         screen = self.screen_localopt
-        if screen is not None and len(starts) > self.params.restart_refine_top:
+        if screen is not None and len(starts) > self.params.loop.restart_refine_top:
             # a few iterations each, then the full refinement of the best few only
             starts = [self._refine(t, scene, screen) for t in starts]
             clock.lap("local_opt")
             first = [self._score(t, scene, temporal=False) for t in starts]
             clock.lap("voting")
-            keep = np.argsort(first, kind="stable")[: self.params.restart_refine_top]
+            keep = np.argsort(first, kind="stable")[: self.params.loop.restart_refine_top]
             starts = [starts[i] for i in keep]
         refined = [self._refine(t, scene, self.db_localopt) for t in starts]
         clock.lap("local_opt")
@@ -646,7 +643,7 @@ class Tracker:
     ) -> tuple[int, FloatArray, tuple[float, float]]:
         """The two hypotheses of a tracked frame and the vote (eq. 6): winner, θ*, sums."""
         prm = self.params
-        theta_db = None if prm.mode == "local" else self._db_hypothesis(scene, heading, clock)
+        theta_db = None if prm.loop.mode == "local" else self._db_hypothesis(scene, heading, clock)
         if theta_loc is None and theta_db is None:
             assert self.prev_theta is not None
             theta_loc = self.prev_theta
@@ -658,12 +655,12 @@ class Tracker:
         s_db = self._score(theta_db, scene, temporal=True)
         winner, final = (1, theta_db) if s_db < s_loc else (0, theta_loc)
         raw_best = min(s_loc, s_db)
-        if prm.temporal_weight > 0.0:
+        if prm.loop.temporal_weight > 0.0:
             raw_best = min(
                 self._score(theta_loc, scene, temporal=False),
                 self._score(theta_db, scene, temporal=False),
             )
-        if prm.mode == "hybrid" and self._needs_reinit(raw_best):
+        if prm.loop.mode == "hybrid" and self._needs_reinit(raw_best):
             clock.lap("voting")
             # the heading is known here (continuous through the turn): one sign
             found = self._best_candidate(
@@ -677,11 +674,13 @@ class Tracker:
     def _needs_reinit(self, best_m: float) -> bool:
         """Whether the better hypothesis explains the cloud badly (``reinit_*``)."""
         prm = self.params
-        if prm.reinit_vote_m > 0.0 and best_m > prm.reinit_vote_m:
+        if prm.loop.reinit_vote_m > 0.0 and best_m > prm.loop.reinit_vote_m:
             return True
         level = self.score_level
         return (
-            prm.reinit_margin_m > 0.0 and level is not None and best_m > level + prm.reinit_margin_m
+            prm.loop.reinit_margin_m > 0.0
+            and level is not None
+            and best_m > level + prm.loop.reinit_margin_m
         )
 
     def _track_level(self, score_m: float) -> None:
@@ -715,7 +714,7 @@ def estimate_cloud_scale(reader: SequenceReader, db: PoseDatabase, params: Track
     seq = reader.sequence
     cam = seq.camera
     f = int(seq.frame_times_s.shape[0])
-    picks = np.unique(np.linspace(0, f - 1, min(f, params.scale_frames)).round().astype(int))
+    picks = np.unique(np.linspace(0, f - 1, min(f, params.loop.scale_frames)).round().astype(int))
     # the one-pixel erosion, whatever the tracker's contour step: it trims raised hands
     # (thin) from both extents, which a waving actor's would otherwise stretch
     prep = replace(params.prep, cloud_scale=1.0, resolution="full", contour="erode")
@@ -727,13 +726,13 @@ def estimate_cloud_scale(reader: SequenceReader, db: PoseDatabase, params: Track
     ratios = []
     for k in picks:
         frame = prepare(reader.read_frame(int(k)), seq.background_m, cam, prep)
-        if frame.cloud_w.shape[0] < params.min_points:
+        if frame.cloud_w.shape[0] < params.loop.min_points:
             continue
         verts_w = rest_w - rest_w.mean(axis=0) + frame.centroid_w
         z, _ = rasterize(world_to_cam(verts_w), mesh.faces, cam, zbuf=bg_z)
         model_depth = zbuffer_to_depth(z, cam).astype(np.float32)
         model = prepare(model_depth, seq.background_m, cam, prep)
-        if model.cloud_w.shape[0] < params.min_points:
+        if model.cloud_w.shape[0] < params.loop.min_points:
             continue
         ratios.append(_extent_m(model.cloud_w) / _extent_m(frame.cloud_w))
     if not ratios:
@@ -770,7 +769,7 @@ def track_sequence(
     with SequenceReader(sequence_path) as reader:
         seq = reader.sequence
         scale = 1.0
-        if params.auto_scale:
+        if params.loop.auto_scale:
             scale = estimate_cloud_scale(reader, db, params)
             params = replace(params, prep=replace(params.prep, cloud_scale=scale))
         tracker = Tracker(db, params)
@@ -889,8 +888,8 @@ def _assemble(
         sequence_name=seq.name,
         sequence_file=str(sequence_path),
         sequence_sha256=file_sha256(sequence_path),
-        mode=params.mode,
-        resolution=params.resolution,
+        mode=params.loop.mode,
+        resolution=params.loop.resolution,
         theta=theta,
         joints_cam=world_to_cam(unscale(joints_w)),
         markers_cam=world_to_cam(unscale(_skin_markers(seq, tracker, theta))),

@@ -141,5 +141,5 @@ def test_cloud_scale_estimate_matches_the_actors_height(
     path = tmp_path / "w.h5"
     write_sequence(seq, path)
     with SequenceReader(path) as reader:
-        s = estimate_cloud_scale(reader, db, TrackerParams(auto_scale=True))
+        s = estimate_cloud_scale(reader, db, TrackerParams.of(auto_scale=True))
     assert s == pytest.approx(1.0 / height, rel=0.03)

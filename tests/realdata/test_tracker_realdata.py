@@ -57,7 +57,7 @@ def test_noisy_sr4000_walk_with_another_actor(
     params = SynthParams(max_seconds=2.0)
     path, seq = _render(cmu_dir, tmp_path, "walk_sr4000", params, sensor_profile("sr4000"))
     err = {
-        mode: _eq7_m(track_sequence(path, train_db, TrackerParams(mode=mode)), seq)
+        mode: _eq7_m(track_sequence(path, train_db, TrackerParams.of(mode=mode)), seq)
         for mode in ("hybrid", "local", "db")
     }
     # measured 71 mm since the level-camera placement, the mixed-pixel filter and the

@@ -89,8 +89,7 @@ def test_the_heading_follows_a_full_turn(turn_setup: tuple[PoseDatabase, Path, S
     gt_turn = np.unwrap(seq.theta[:, 3])
     assert gt_turn[-1] - gt_turn[0] > np.deg2rad(340.0)  # the rendered body does turn once
     paper = TrackerParams(
-        restart_candidates=1,
-        restart_both_signs=False,
+        loop=TrackerLoopParams(restart_candidates=1, restart_both_signs=False),
         viewdir=ViewDirParams(heading_sign="camera"),
     )
     res_paper = track_sequence(path, db, paper)
@@ -150,7 +149,7 @@ def test_lookup_candidates_are_distinct_and_best_first(
 )
 def test_new_tracker_params_validate(kwargs: dict[str, Any]) -> None:
     with pytest.raises(ConfigError):
-        TrackerParams(**kwargs)
+        TrackerParams.of(**kwargs)
     with pytest.raises(ConfigError):
         TrackerLoopParams(**kwargs)
 
@@ -164,7 +163,7 @@ def test_tracker_table_of_a_config_reaches_the_tracker(tmp_path: Path) -> None:
         'heading_sign = "camera"\n'
     )
     prm = load_config(p).tracker_params
-    assert prm.restart_candidates == 2 and prm.reinit_vote_m == 0.05
+    assert prm.loop.restart_candidates == 2 and prm.loop.reinit_vote_m == 0.05
     assert prm.viewdir.heading_sign == "camera"
 
 
@@ -184,7 +183,7 @@ def test_reinitialisation_recovers_a_lost_track(
     assert seq.depth_m is not None
     lo, hi = theta_limits()
     on = Tracker(db, TrackerParams())
-    off = Tracker(db, TrackerParams(reinit_vote_m=0.0, reinit_margin_m=0.0))
+    off = Tracker(db, TrackerParams.of(reinit_vote_m=0.0, reinit_margin_m=0.0))
     errors: dict[bool, list[float]] = {True: [], False: []}
     for seed in range(1, 6):
         rng = np.random.default_rng(seed)
@@ -234,7 +233,7 @@ def test_screening_refines_few_candidates_in_full_and_still_recovers(
     for seed in range(1, 6):  # the first corruption that the re-initialisation must fix
         rng = np.random.default_rng(seed)
         for screen in (0, 2):
-            tr = Tracker(db, TrackerParams(restart_screen_iterations=screen))
+            tr = Tracker(db, TrackerParams.of(restart_screen_iterations=screen))
             for k in range(5):
                 tr.step(seq.depth_m[k], seq.background_m, seq.camera)
             assert tr.prev_theta is not None
@@ -250,12 +249,12 @@ def test_screening_refines_few_candidates_in_full_and_still_recovers(
             errors[screen] = _joint_error_mm(out.theta, tr, seq, 5)
         if len(spent[0]) > 2:
             break
-    full = TrackerParams().localopt.iterations + TrackerParams().db_extra_iterations
+    full = TrackerParams().localopt.iterations + TrackerParams().loop.db_extra_iterations
     # unscreened: local + database hypothesis + every candidate in full
-    assert spent[0].count(full) >= 1 + TrackerParams().restart_candidates
+    assert spent[0].count(full) >= 1 + TrackerParams().loop.restart_candidates
     # screened: the database hypothesis and restart_refine_top candidates in full
-    assert spent[2].count(full) == 1 + TrackerParams().restart_refine_top
-    assert spent[2].count(2) >= TrackerParams().restart_candidates
+    assert spent[2].count(full) == 1 + TrackerParams().loop.restart_refine_top
+    assert spent[2].count(2) >= TrackerParams().loop.restart_candidates
     assert sum(spent[2]) < 0.5 * sum(spent[0])
     assert errors[2] < 25.0 and errors[0] < 25.0
 
