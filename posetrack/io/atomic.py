@@ -286,7 +286,9 @@ def output_folder(path: str | Path) -> Iterator[Path]:
 
 
 @contextlib.contextmanager
-def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]:
+def atomic_path(
+    target: str | Path, suffix: str | None = None, *, exclusive: bool = False
+) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
 
     On an exception (including :class:`KeyboardInterrupt`) the temporary file is
@@ -299,17 +301,25 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
     target : str or Path
     suffix : str, optional
         The temporary file's suffix [``".tmp"``].
+    exclusive : bool
+        Never replace ``target``: the finished file is hard-linked onto it (an atomic
+        exclusive create; where the file system has no hard links, the name is reserved
+        with ``O_EXCL`` and the file moved onto it).
 
     Raises
     ------
     OutputError
         When ``target``'s folder cannot be created or written.
+    FileExistsError
+        With ``exclusive``, when ``target`` exists before or appears meanwhile.
     """
     dest = Path(target)
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise output_error(dest, exc) from None
+    if exclusive and dest.exists():
+        raise FileExistsError(errno.EEXIST, "exists already", str(dest))
     remove_stale_temp_files(dest.parent)
     try:
         fd, tmp_name = tempfile.mkstemp(
@@ -327,14 +337,30 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)
         yield tmp
-        try:
-            os.replace(tmp, dest)
-        except IsADirectoryError as exc:
-            raise output_error(dest, exc) from None
+        if exclusive:
+            _link_exclusive(tmp, dest, umask)
+        else:
+            try:
+                os.replace(tmp, dest)
+            except IsADirectoryError as exc:
+                raise output_error(dest, exc) from None
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def _link_exclusive(tmp: Path, dest: Path, umask: int) -> None:
+    """Put finished ``tmp`` at ``dest`` unless ``dest`` exists (FileExistsError)."""
+    try:
+        os.link(tmp, dest)
+    except FileExistsError:
+        raise
+    except OSError:  # no hard links here: reserve the name, then move onto it
+        os.close(os.open(dest, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666 & ~umask))
+        os.replace(tmp, dest)
+        return
+    tmp.unlink()
 
 
 def write_bytes_atomic(target: str | Path, data: bytes) -> None:

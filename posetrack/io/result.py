@@ -19,11 +19,9 @@ bytes are still those that were tracked.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
-import tempfile
 from collections.abc import Iterator, Mapping, MutableMapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
@@ -36,7 +34,7 @@ from numpy.typing import NDArray
 
 from posetrack.body.skeleton import JOINT_NAMES, N_DOF, N_JOINTS, dof_names
 from posetrack.errors import ResultError
-from posetrack.io.atomic import atomic_path, output_error, remove_stale_temp_files, temp_prefix
+from posetrack.io.atomic import atomic_path
 from posetrack.io.schema import (
     CheckedFile,
     Dim,
@@ -223,49 +221,6 @@ def _provenance_sha256(provenance: Mapping[str, Any], sequence_file: str) -> str
 # writing
 
 
-@contextlib.contextmanager
-def _exclusive_path(target: Path, suffix: str) -> Iterator[Path]:
-    """Like :func:`~posetrack.io.atomic.atomic_path`, but never replaces ``target``.
-
-    The finished temporary file (named and cleaned up as ``atomic_path`` does) is
-    hard-linked to ``target``, an atomic exclusive create; where the file system has no
-    hard links, ``target`` is created with ``O_EXCL`` and then replaced.  A ``target``
-    that exists, or appears meanwhile, is a :class:`ResultError`.
-    """
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise output_error(target, exc) from None
-    if target.exists():
-        raise ResultError(target, _EXISTS)
-    remove_stale_temp_files(target.parent)
-    try:
-        fd, tmp_name = tempfile.mkstemp(prefix=temp_prefix(target), suffix=suffix,
-                                        dir=target.parent)  # fmt: skip
-    except OSError as exc:
-        raise output_error(target, exc) from None
-    tmp = Path(tmp_name)
-    try:
-        os.close(fd)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        yield tmp
-        try:
-            os.link(tmp, target)
-        except FileExistsError:
-            raise ResultError(target, _EXISTS) from None
-        except OSError:  # no hard links here: reserve the name, then move onto it
-            try:
-                os.close(os.open(target, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o666 & ~umask))
-            except FileExistsError:
-                raise ResultError(target, _EXISTS) from None
-            os.replace(tmp, target)
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-
-
 _EXISTS = "the result file exists already (another input or run); use --overwrite to replace it"
 
 
@@ -292,8 +247,17 @@ def write_result(res: TrackResult, path: str | Path, *, overwrite: bool = True) 
     if rel is None:
         rel = os.path.relpath(os.path.abspath(res.sequence_file), os.path.abspath(dest.parent))
     sha = res.recorded_sequence_sha256
-    paths = atomic_path(dest, suffix=".h5.tmp") if overwrite else _exclusive_path(dest, ".h5.tmp")
-    with paths as tmp, h5py.File(tmp, "w", libver=("v110", "v110")) as h5:
+    try:
+        _write(res, dest, rel, sha, exclusive=not overwrite)
+    except FileExistsError:
+        raise ResultError(dest, _EXISTS) from None
+
+
+def _write(res: TrackResult, dest: Path, rel: str, sha: str | None, *, exclusive: bool) -> None:
+    with (
+        atomic_path(dest, suffix=".h5.tmp", exclusive=exclusive) as tmp,
+        h5py.File(tmp, "w", libver=("v110", "v110")) as h5,
+    ):
         a = h5.attrs
         a["kind"] = KIND
         a["schema_version"] = SCHEMA_VERSION

@@ -861,6 +861,16 @@ def _skin_markers(seq: Sequence, tracker: Tracker, theta: FloatArray) -> FloatAr
     return markers_w
 
 
+def _recorded_sha256(provenance: Mapping[str, Any], path: Path) -> str | None:
+    """The SHA-256 that ``provenance`` already holds for input ``path`` (no second read)."""
+    inputs = provenance.get("inputs")
+    for entry in inputs if isinstance(inputs, list) else ():
+        if isinstance(entry, dict) and entry.get("path") == str(path):
+            sha = entry.get("sha256")
+            return sha if isinstance(sha, str) else None
+    return None
+
+
 def _assemble(
     seq: Sequence,
     outs: list[FrameOutput],
@@ -887,7 +897,7 @@ def _assemble(
     return TrackResult(
         sequence_name=seq.name,
         sequence_file=str(sequence_path),
-        sequence_sha256=file_sha256(sequence_path),
+        sequence_sha256=_recorded_sha256(provenance, sequence_path) or file_sha256(sequence_path),
         mode=params.loop.mode,
         resolution=params.loop.resolution,
         theta=theta,

@@ -223,7 +223,7 @@ def test_interrupt_summary_names_files_written_since_the_start(tmp_path: Path) -
     out = tmp_path / "res"
     out.mkdir()
     (out / "old.h5").write_text("x")
-    old = time.time() - 3600
+    old = (out / "old.h5").stat().st_mtime - 3600  # an hour before it was written
     os.utime(out / "old.h5", (old, old))
     with interrupt.InterruptGuard(grace_s=30.0) as guard:
         guard._outputs = [out, tmp_path / "mesh.obj"]  # what the handler reads from --out

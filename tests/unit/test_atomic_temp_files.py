@@ -9,7 +9,6 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -54,7 +53,11 @@ def test_keyboard_interrupt_removes_the_temp_file_and_keeps_the_old_target(
 
 
 def test_stale_temp_files_are_removed_and_no_others(tmp_path: Path) -> None:
-    now = time.time()
+    # "now" is the file system's own clock, read from a file made here (no wall clock)
+    stamp = tmp_path / "stamp"
+    stamp.write_text("")
+    now = stamp.stat().st_mtime
+    stamp.unlink()
     dead = _dead_pid()
     names = {
         "dead": f".a.h5.posetrack-{HOST}-{dead}-abc12345.h5.tmp",
