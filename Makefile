@@ -15,8 +15,8 @@ install: $(BIN)/posetrack  ## virtual environment + editable install + dev tools
 test: install  ## the whole test suite (unit, realdata, e2e, fuzz and the doctests)
 	$(BIN)/pytest -q
 
-test-fast: install  ## the unit tests without the slow ones (under 30 s)
-	$(BIN)/pytest -q tests/unit -m "not slow"
+test-fast: install  ## the unit tests without the slow ones, on every core (under 30 s)
+	$(BIN)/pytest -q tests/unit -m "not slow" -n auto
 
 lint: install  ## ruff + mypy
 	$(BIN)/ruff check posetrack cli tests benchmarks && $(BIN)/mypy

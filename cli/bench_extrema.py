@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -17,6 +16,7 @@ from posetrack_cli.options import (
 
 from posetrack.config import Config
 from posetrack.io.atomic import check_output_path, write_text_atomic
+from posetrack.provenance import to_json
 from posetrack.tracking.extrema_bench import bench_extrema as run_bench
 
 
@@ -54,7 +54,7 @@ def bench_extrema(
     data = run_bench(
         sequence, params, frames=frames, repeats=repeats, command=command_line(), config=conf
     )
-    write_text_atomic(out_path, json.dumps(data, sort_keys=True, indent=1, default=str))
+    write_text_atomic(out_path, to_json(data, indent=1))
     ratio = data["visits_ratio"]
     click.echo(
         f"{out_path}: {len(data['frames'])} frames, n up to {len(data['n'])}, "

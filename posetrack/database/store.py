@@ -40,6 +40,7 @@ from posetrack.io.schema import (
     validate,
 )
 from posetrack.io.sequence import body_mesh_vertex_count, body_shape_from_json
+from posetrack.provenance import to_json
 
 FloatArray = NDArray[np.float64]
 
@@ -188,7 +189,7 @@ def write_database(db: PoseDatabase, path: str | Path) -> None:
         h5.attrs["n_input_mirrored"] = int(db.n_input_mirrored)
         h5.attrs["n_mirrored"] = db.n_mirrored
         h5.attrs["body_shape"] = json.dumps(db.body_shape.__dict__)
-        h5.attrs["provenance"] = json.dumps(db.provenance, sort_keys=True, default=str)
+        h5.attrs["provenance"] = to_json(db.provenance, indent=None)
         h5.attrs["frame"] = "normalised: pelvis at origin, facing +Z, Y up, metres"
         h5.create_dataset("joints", data=db.joints_m, compression="gzip", shuffle=True)
         h5.create_dataset("features", data=db.features_m, compression="gzip", shuffle=True)

@@ -49,7 +49,7 @@ from posetrack.io.schema import (
     open_h5,
     validate,
 )
-from posetrack.provenance import file_sha256
+from posetrack.provenance import file_sha256, to_json
 
 FloatArray = NDArray[np.float64]
 
@@ -270,8 +270,8 @@ def _write(res: TrackResult, dest: Path, rel: str, sha: str | None, *, exclusive
         a["resolution"] = res.resolution
         a["joint_names"] = json.dumps(list(JOINT_NAMES))
         a["dof_names"] = json.dumps(list(dof_names()))
-        a["config"] = json.dumps(res.config, sort_keys=True, default=str)
-        a["provenance"] = json.dumps(res.provenance, sort_keys=True, default=str)
+        a["config"] = to_json(res.config, indent=None)
+        a["provenance"] = to_json(res.provenance, indent=None)
         a["frames"] = (
             "theta: tracker world frame (camera frame turned 180 deg about x); others: camera frame"
         )
