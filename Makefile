@@ -8,7 +8,7 @@ OUT     ?= results/demo
 .PHONY: install test test-fast lint bench bench-accuracy demo demo-quick baseline fetch-cmu clean
 
 $(BIN)/posetrack: pyproject.toml
-	$(PY) -m venv $(VENV) && $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev]' && touch $@
+	$(PY) -m venv $(VENV) && $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev,cluster]' && touch $@
 
 install: $(BIN)/posetrack  ## virtual environment + editable install + dev tools
 

@@ -5,7 +5,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import click
-from posetrack_cli.options import command_line, out_option, sequence_dirs_option
+from posetrack_cli.options import (
+    batch_options,
+    batch_params,
+    command_line,
+    out_option,
+    quiet_option,
+    sequence_dirs_option,
+)
+from posetrack_cli.progress import ClickProgress
 
 from posetrack.evaluation.report import evaluate as run_evaluation
 from posetrack.evaluation.report import read_extrema_cost, write_report
@@ -37,6 +45,8 @@ EXIT_INCOMPLETE = 3
     help=f"Exit {EXIT_INCOMPLETE} when inputs are incomplete (a sequence of a suite.json, or "
     "of another mode, without a result); the report is written all the same.",
 )
+@batch_options
+@quiet_option
 def evaluate(
     results: tuple[Path, ...],
     out_dir: Path,
@@ -44,6 +54,9 @@ def evaluate(
     sequence_dirs: tuple[Path, ...],
     allow_changed_sequence: bool,
     strict: bool,
+    jobs: int,
+    scheduler: str | None,
+    quiet: bool,
 ) -> None:
     """Evaluate tracking RESULTS (files, or folders of .h5 results) against ground truth.
 
@@ -55,13 +68,16 @@ def evaluate(
     if not files:
         raise click.UsageError("no result files (*.h5) found")
     cost = read_extrema_cost(extrema_path) if extrema_path is not None else None
-    report = run_evaluation(
-        files,
-        extrema_cost=cost,
-        command=command_line(),
-        sequence_dirs=sequence_dirs,
-        allow_changed_sequence=allow_changed_sequence,
-    )
+    with ClickProgress(enabled=not quiet) as bar:
+        report = run_evaluation(
+            files,
+            extrema_cost=cost,
+            command=command_line(),
+            sequence_dirs=sequence_dirs,
+            allow_changed_sequence=allow_changed_sequence,
+            batch=batch_params(jobs, scheduler),
+            progress=bar,
+        )
     write_report(report, out_dir)
     mean = report.overall_mean_error_mm
     ov = report.overall.summary()

@@ -1,8 +1,10 @@
 """Entry point: the ``posetrack`` command group, its error handling and exit codes.
 
 Exit codes: 0 success; 1 a regression (``compare``); 2 bad input, including an output
-path that cannot be written (one line naming the file and the reason); 130 interrupted
-(Ctrl-C; one line saying what was written, :mod:`posetrack_cli.interrupt`).
+path that cannot be written (one line naming the file and the reason); 3 incomplete: some
+tasks of a parallel run failed after their retries (one line per task; the others were
+written), or ``evaluate --strict`` found missing inputs; 130 interrupted (Ctrl-C; one line
+saying what was written, :mod:`posetrack_cli.interrupt`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import click
 from posetrack_cli import interrupt
 
 from posetrack import __version__
-from posetrack.errors import PosetrackError
+from posetrack.errors import PosetrackError, TasksFailed
 from posetrack.io.atomic import blocking_file
 
 #: Subcommand name → (module of posetrack_cli, attribute).  Modules are imported when a
@@ -36,9 +38,12 @@ _COMMANDS: dict[str, tuple[str, str]] = {
     "render": ("render", "render"),
     "evaluate": ("evaluate", "evaluate"),
     "bench-extrema": ("bench_extrema", "bench_extrema"),
+    "sweep": ("sweep", "sweep"),
 }
 
 EXIT_BAD_INPUT = 2
+#: Exit status when tasks of a parallel run failed after their retries (the others finished).
+EXIT_TASKS_FAILED = 3
 
 
 def describe_os_error(exc: OSError) -> str:
@@ -78,6 +83,11 @@ def _exit_codes(ctx: click.Context) -> Iterator[None]:
                 click.echo(err=True)  # after the terminal's "^C"
             click.echo(interrupt.summary(), err=True)
             ctx.exit(interrupt.EXIT_INTERRUPTED)
+        if isinstance(exc, TasksFailed):
+            for name, reason in exc.failures:
+                click.echo(f"posetrack: error: task {name} failed: {reason}", err=True)
+            click.echo(f"posetrack: error: {exc}", err=True)
+            ctx.exit(EXIT_TASKS_FAILED)
         if isinstance(exc, PosetrackError):
             click.echo(f"posetrack: error: {exc}", err=True)
             ctx.exit(EXIT_BAD_INPUT)

@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING, Any, Literal, TypeVar
 import click
 from click.core import ParameterSource
 
+from posetrack.batch import BatchParams
+
 if TYPE_CHECKING:
     from posetrack.config import Config
 
@@ -44,6 +46,8 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 __all__ = [
     "ConfigOption",
+    "batch_options",
+    "batch_params",
     "command_line",
     "config_field_option",
     "config_option",
@@ -301,6 +305,30 @@ def sequence_dirs_option(f: F) -> F:
         help="A folder to look for the tracked sequences in first (moved sequences are found "
         "by name or by SHA-256); repeatable.",
     )(f)
+
+
+def batch_options(f: F) -> F:
+    """``--jobs N`` and ``--scheduler ADDRESS`` (:class:`posetrack.batch.BatchParams`)."""
+    f = click.option(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="Run the tasks on a running Dask scheduler (e.g. tcp://10.0.0.5:8786); its "
+        "workers must see the same paths.",
+    )(f)
+    return click.option(
+        "--jobs",
+        "-j",
+        type=click.IntRange(min=1),
+        default=1,
+        show_default=True,
+        help="Worker processes on this machine (one task per sequence); 1 runs in this process.",
+    )(f)
+
+
+def batch_params(jobs: int, scheduler: str | None) -> BatchParams:
+    """The :class:`~posetrack.batch.BatchParams` of ``--jobs`` and ``--scheduler``."""
+    return BatchParams(jobs=jobs, scheduler=scheduler)
 
 
 def command_line() -> str:

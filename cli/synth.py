@@ -8,6 +8,8 @@ from pathlib import Path
 import click
 from posetrack_cli import interrupt
 from posetrack_cli.options import (
+    batch_options,
+    batch_params,
     command_line,
     config_field_option,
     config_option,
@@ -54,6 +56,7 @@ from posetrack.synth.suites import SUITES
 @config_field_option(
     "synth.actor_girth_scale", "--actor-girth-scale", help="The actor's girth scale."
 )
+@batch_options
 @config_option
 @quiet_option
 def synth(
@@ -67,6 +70,8 @@ def synth(
     max_seconds: float | None,
     actor_height_scale: float,
     actor_girth_scale: float,
+    jobs: int,
+    scheduler: str | None,
     config: Config,
     quiet: bool,
 ) -> None:
@@ -85,14 +90,14 @@ def synth(
         file_keys = {f.name for f in dataclasses.fields(params)} & set(cfg.synth_keys)
         overrides = {k: getattr(params, k) for k in file_keys | given}
         overrides.pop("seed", None)
-        jobs = jobs_for_suite(suite, params.seed, cmu_root(), overrides=overrides)
+        work = jobs_for_suite(suite, params.seed, cmu_root(), overrides=overrides)
     else:
         cam = read_intrinsics(intrinsics) if intrinsics is not None else camera_profile(camera)
-        jobs = jobs_for_motions(motions, cam, params)
-    interrupt.expect_outputs(len(jobs), "sequences", out_dir)
+        work = jobs_for_motions(motions, cam, params)
+    interrupt.expect_outputs(len(work), "sequences", out_dir)
     with ClickProgress(enabled=not quiet) as bar:
         files = render_jobs(
-            jobs,
+            work,
             out_dir,
             scene=cfg.scene,
             sensor_overrides=cfg.sensor,
@@ -100,5 +105,6 @@ def synth(
             progress=bar,
             suite=suite,
             on_written=interrupt.output_written,
+            batch=batch_params(jobs, scheduler),
         )
     click.echo(f"wrote {len(files)} sequences to {out_dir} (manifest: {out_dir / 'suite.json'})")

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import click
 from posetrack_cli import interrupt
 from posetrack_cli.options import (
+    batch_options,
+    batch_params,
     command_line,
     config_field_option,
     config_option,
@@ -17,20 +20,15 @@ from posetrack_cli.options import (
 )
 from posetrack_cli.progress import ClickProgress
 
+from posetrack.batch import Task, TaskFailure, raise_failures, run_tasks
 from posetrack.config import Config
-from posetrack.database.store import read_database
 from posetrack.errors import SequenceError
-from posetrack.evaluation.metrics import no_person_frames
 from posetrack.io.atomic import output_folder
-from posetrack.io.result import ResultError, TrackResult, write_result
+from posetrack.io.result import ResultError
 from posetrack.io.sequence import SequenceReader
-from posetrack.provenance import make_provenance
-from posetrack.tracking.tracker import track_sequence
-
-
-def result_name(sequence_name: str, mode: str, resolution: str) -> str:
-    """File name of a result: ``<sequence>.<mode>[.half].h5``."""
-    return f"{sequence_name}.{mode}{'.half' if resolution == 'half' else ''}.h5"
+from posetrack.progress import Progress
+from posetrack.runs import TrackSummary, cached_database, result_name, track_to_file
+from posetrack.tracking.tracker import TrackerParams
 
 
 @click.command("track")
@@ -56,6 +54,7 @@ def result_name(sequence_name: str, mode: str, resolution: str) -> str:
     help="Replace result files that exist already (default: refuse, so that two runs or "
     "two inputs never overwrite each other's results).",
 )
+@batch_options
 @config_option
 @quiet_option
 def track(
@@ -65,6 +64,8 @@ def track(
     mode: str,
     resolution: str,
     overwrite: bool,
+    jobs: int,
+    scheduler: str | None,
     config: Config,
     quiet: bool,
 ) -> None:
@@ -72,6 +73,9 @@ def track(
 
     Every input needs its own sequence name, and result files that exist are not
     replaced without --overwrite (both are one-line errors, exit 2, before tracking).
+    With --jobs N or --scheduler each sequence is a task on a Dask worker; the results
+    are the same as in one process (but for the timing), and a task that fails after
+    its retries is named on standard error (exit 3) while the others are written.
     """
     params = config_with_flags(config).tracker_params  # --mode, --resolution over the file
     files: list[Path] = []
@@ -95,36 +99,46 @@ def track(
         out = out_dir / result_name(name, params.loop.mode, params.loop.resolution)
         if out.exists() and not overwrite:
             raise ResultError(out, "exists already; use --overwrite to replace it")
-    db = read_database(db_path)
+    cached_database(db_path)  # a bad database fails here, before any work
     conf = {"tracker": params.as_record()}
+    batch = batch_params(jobs, scheduler)
     interrupt.expect_outputs(len(files), "results", out_dir)
     with output_folder(out_dir), ClickProgress(enabled=not quiet) as bar:
-        for f in files:
-            prov = make_provenance(command=command_line(), config=conf, inputs=[f, db_path])
-            res = track_sequence(f, db, params, progress=bar, provenance=prov, config=conf)
-            out = out_dir / result_name(res.sequence_name, params.loop.mode, params.loop.resolution)
-            write_result(res, out, overwrite=overwrite)
-            interrupt.output_written(out)
-            share = float((res.winner == 1).sum()) / max(1, int(res.tracked.sum()))
-            click.echo(
-                f"{out}: {res.n_frames} frames, {int(res.tracked.sum())} tracked, "
-                f"database won {100 * share:.1f} %, "
-                f"{res.timing_ms.sum(axis=1).mean():.1f} ms/frame"
-            )
-            warning = untracked_warning(res, params.loop.min_points)
-            if warning:
-                click.echo(f"warning: {out}: {warning}", err=True)
+        tasks = []
+        for name, f in taken.items():
+            out = out_dir / result_name(name, params.loop.mode, params.loop.resolution)
+            # on a cluster, a task run again after a lost worker replaces its own file
+            args = (f, db_path, params, out, command_line(), conf, overwrite or batch.distributed)
+            tasks.append(Task(name, track_task, args if batch.distributed else (*args, bar)))
+        done = run_tasks(tasks, batch, progress=bar, on_done=_said)
+    raise_failures(done)
 
 
-def untracked_warning(res: TrackResult, min_points: int) -> str | None:
-    """The warning "no person found in N of M frames" (and how many more untracked), or None."""
-    none = no_person_frames(res, min_points)
-    n_none = 0 if none is None else int(none.sum())
-    n_untracked = res.n_frames - res.n_tracked
-    if not n_untracked:
-        return None
-    more = n_untracked - n_none
-    if not n_none:
-        return f"{more} of {res.n_frames} frames not tracked"
-    text = f"no person found in {n_none} of {res.n_frames} frames"
-    return text + (f", {more} more not tracked" if more else "")
+def track_task(
+    sequence: Path,
+    db_path: Path,
+    params: TrackerParams,
+    out: Path,
+    command: str,
+    config: dict[str, Any],
+    overwrite: bool,
+    progress: Progress | None = None,
+) -> TrackSummary:
+    """One sequence of ``posetrack track`` (:func:`posetrack.runs.track_to_file`)."""
+    return track_to_file(
+        sequence, db_path, params, out, command=command, config=config, overwrite=overwrite,
+        progress=progress,
+    )  # fmt: skip
+
+
+def _said(_: int, done: TrackSummary | TaskFailure) -> None:
+    """The line of a finished sequence (and its warning)."""
+    if isinstance(done, TaskFailure):
+        return
+    interrupt.output_written(done.path)
+    click.echo(
+        f"{done.path}: {done.n_frames} frames, {done.n_tracked} tracked, "
+        f"database won {100 * done.database_share:.1f} %, {done.ms_per_frame:.1f} ms/frame"
+    )
+    if done.warning:
+        click.echo(f"warning: {done.path}: {done.warning}", err=True)

@@ -7,6 +7,7 @@ command-line layer can print it as it is and exit non-zero.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 __all__ = [
@@ -115,6 +116,23 @@ class OutputError(PosetrackError):
         self.path = str(path)
         self.reason = reason
         super().__init__(f"{self.path}: cannot write: {reason}")
+
+
+class TasksFailed(PosetrackError):
+    """Tasks of a parallel run failed after their retries; the other tasks finished.
+
+    Parameters
+    ----------
+    failures : sequence of (str, str)
+        (task name, one-line reason) of each failed task.
+    total : int
+        Tasks in the run.
+    """
+
+    def __init__(self, failures: Sequence[tuple[str, str]], total: int) -> None:
+        self.failures = list(failures)
+        self.total = total
+        super().__init__(f"{len(self.failures)} of {total} tasks failed; the others were written")
 
 
 class Interrupted(KeyboardInterrupt):

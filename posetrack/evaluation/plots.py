@@ -134,3 +134,38 @@ def extrema_cost_png(cost: Mapping[str, Any]) -> bytes:
     ax2.set_title("time for the n-th extremum")
     fig.tight_layout()
     return _png(fig)
+
+
+def sweep_axis_png(
+    axis: str, values: Sequence[str], curves: Mapping[str, Sequence[float | None]]
+) -> bytes:
+    """One axis of a parameter sweep: eq. 7 against the axis' values, a line per sequence.
+
+    Parameters
+    ----------
+    axis : str
+        The parameter, ``stage.field`` (the x label).
+    values : K str
+        The axis' values, as labels, in the grid's order (evenly spaced on the x axis).
+    curves : name -> K floats or None
+        Per sequence, and ``"pooled"`` (drawn thick and black): eq. 7 in millimetres at
+        each value (the mean over the other axes' points); None where nothing was scored.
+    """
+    fig = Figure(figsize=(7.5, 4.0))
+    ax = fig.add_subplot()
+    x = np.arange(len(values), dtype=np.float64)
+    for name, line in curves.items():
+        y = _arr(line)
+        if name == "pooled":
+            ax.plot(x, y, color="black", lw=2.4, marker="o", label="all sequences (pooled)")
+        else:
+            ax.plot(x, y, lw=1.0, marker=".", label=name)
+    ax.set_xticks(x, list(values))
+    ax.set_xlabel(axis)
+    ax.set_ylabel("mean marker error, eq. 7 (mm; lower is better)")
+    ax.set_title(f"sweep over {axis}")
+    top = max((v for line in curves.values() for v in line if v is not None), default=1.0)
+    ax.set_ylim(0, 1.12 * top)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
+    fig.tight_layout()
+    return _png(fig)

@@ -40,6 +40,7 @@ Schema: :mod:`posetrack.evaluation.schema`.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import re
 from collections.abc import Mapping, Sequence
@@ -49,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from posetrack.batch import BatchParams, Task, TaskFailure, raise_failures, run_tasks
 from posetrack.errors import EvaluationError
 from posetrack.evaluation import plots
 from posetrack.evaluation.metrics import METRICS, MarkerErrorSequence, Metric, VoteSequence
@@ -69,6 +71,7 @@ from posetrack.io.atomic import write_bytes_atomic
 from posetrack.io.result import SequenceLocation, TrackResult, locate_sequence, read_result
 from posetrack.io.sequence import Sequence as PtSequence
 from posetrack.io.sequence import read_sequence
+from posetrack.progress import Progress
 from posetrack.provenance import file_sha256, make_provenance, to_json
 from posetrack.synth.run import SHORT_FRAMES
 
@@ -175,6 +178,21 @@ class _Pairing:
     inputs: list[InputRecord] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     folders: list[Path] = field(default_factory=list)
+    defer: bool = False
+    pending: list[tuple[int, tuple[str, str], Path, Path]] = field(default_factory=list)
+
+    def score_pending(self, batch: BatchParams, progress: Progress | None) -> None:
+        """Score the deferred results as tasks of ``batch`` (:func:`score_pair`)."""
+        tasks = [
+            Task(f"{rp.name}", score_pair, (rp, sp, self.metrics)) for _, _, rp, sp in self.pending
+        ]
+        done = run_tasks(tasks, batch, progress=progress)
+        raise_failures(done)
+        for (i, key, _, _), values in zip(self.pending, done, strict=True):
+            assert not isinstance(values, TaskFailure)  # raise_failures let none through
+            old = self.groups[key][i]
+            self.groups[key][i] = dataclasses.replace(old, values=values)
+        self.pending.clear()
 
     def _located(self, rp: Path, loc: SequenceLocation) -> None:
         """Refuse a changed sequence (unless allowed), warn about an unverified one."""
@@ -215,7 +233,11 @@ class _Pairing:
                 rp, f"sequence '{seq.name}' given twice for {res.mode}/{res.resolution}"
             )
         self.configs.setdefault(key, res.config)
-        values = tuple(m.eval_sequence(seq, res) for m in self.metrics)
+        if self.defer:  # scored later, on the batch's workers (score_pair)
+            values: tuple[Any, ...] = ()
+            self.pending.append((len(group), key, rp, sp))
+        else:
+            values = tuple(m.eval_sequence(seq, res) for m in self.metrics)
         group.append(Scores(seq.name, self.metrics, values, short=res.n_frames < SHORT_FRAMES))
         self.inputs.append(
             InputRecord(
@@ -230,6 +252,15 @@ class _Pairing:
                 provenance=res.provenance,
             )
         )
+
+
+def score_pair(
+    result_path: Path, sequence_path: Path, metrics: tuple[Metric[Any, Any], ...]
+) -> tuple[Any, ...]:
+    """Every metric's value of one (checked) result and its sequence (a batch task)."""
+    res = read_result(result_path)
+    seq = read_sequence(sequence_path, load_depth=False)
+    return tuple(m.eval_sequence(seq, res) for m in metrics)
 
 
 def _combine(per_sequence: Sequence[Scores], metrics: tuple[Metric[Any, Any], ...]) -> Scores:
@@ -331,6 +362,8 @@ def evaluate(
     command: str | None = None,
     sequence_dirs: Sequence[str | Path] = (),
     allow_changed_sequence: bool = False,
+    batch: BatchParams | None = None,
+    progress: Progress | None = None,
 ) -> EvaluationReport:
     """Evaluate tracking results against the ground truth of their sequences (§4).
 
@@ -352,6 +385,11 @@ def evaluate(
     allow_changed_sequence : bool
         Score a result against a sequence whose SHA-256 differs from the one it was
         tracked on (a warning in the report) instead of refusing it.
+    batch : BatchParams, optional
+        On a cluster (:mod:`posetrack.batch`) every result is checked here and scored on
+        the workers, one task per result; the report is the same.
+    progress : Progress, optional
+        Finished scoring tasks, on a cluster.
 
     Returns
     -------
@@ -373,9 +411,11 @@ def evaluate(
     for d in dirs:
         if not d.is_dir():
             raise EvaluationError(d, "not a folder (of sequences)")
-    pairing = _Pairing(dirs, allow_changed_sequence, tuple(metrics))
+    prm = batch if batch is not None else BatchParams()
+    pairing = _Pairing(dirs, allow_changed_sequence, tuple(metrics), defer=prm.distributed)
     for rp in map(Path, result_paths):
         pairing.add(rp)
+    pairing.score_pending(prm, progress)
     for d in dirs:
         if d.resolve() not in pairing.folders:
             pairing.folders.append(d.resolve())

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from posetrack.batch import BatchParams, Task, TaskFailure, raise_failures, run_tasks
 from posetrack.camera import Camera, camera_profile
 from posetrack.errors import ConfigError
 from posetrack.io.atomic import output_folder, write_text_atomic
@@ -172,6 +173,42 @@ def manifest_entry(job: SynthJob, seq: Sequence, motion: Motion, file_name: str)
     }
 
 
+def render_job(
+    job: SynthJob,
+    out: Path,
+    scene: SceneParams,
+    sensor_overrides: dict[str, Any] | None,
+    command: str | None,
+    progress: Progress | None = None,
+) -> tuple[Path, dict[str, Any]]:
+    """Render one job to ``out/<name>.h5`` (a task of :func:`render_jobs`).
+
+    Returns
+    -------
+    (Path, dict)
+        The sequence file and its manifest entry.
+    """
+    motion = _load(job.motion)
+    sensor = sensor_for(job.camera, sensor_overrides)
+    inputs = [] if job.motion.startswith("procedural:") else [motion.source.path]
+    if motion.source.skeleton_path is not None:
+        inputs.append(motion.source.skeleton_path)
+    config = {
+        "synth": dataclasses.asdict(job.params),
+        "sensor": dataclasses.asdict(sensor),
+        "scene": dataclasses.asdict(scene),
+        "camera": dataclasses.asdict(job.camera),
+    }
+    prov = make_provenance(command=command, config=config, inputs=inputs)
+    seq = synthesize(
+        motion, job.camera, job.params, sensor, scene, name=job.name, progress=progress,
+        provenance=prov,
+    )  # fmt: skip
+    path = out / f"{job.name}.h5"
+    write_sequence(seq, path)
+    return path, manifest_entry(job, seq, motion, path.name)
+
+
 def render_jobs(
     jobs: list[SynthJob],
     out_dir: str | Path,
@@ -182,6 +219,7 @@ def render_jobs(
     progress: Progress | None = None,
     suite: str | None = None,
     on_written: Callable[[Path], None] | None = None,
+    batch: BatchParams | None = None,
 ) -> list[Path]:
     """Render every job to ``out_dir/<name>.h5`` and write ``out_dir/suite.json``.
 
@@ -201,12 +239,16 @@ def render_jobs(
     command : str, optional
         The command line, for the provenance records.
     progress : Progress, optional
-        Stage ``"rendering <name>"`` per sequence, over frames; it may raise
+        Stage ``"rendering <name>"`` per sequence, over frames (in one process), or
+        ``"tasks"`` over finished sequences (on a cluster); it may raise
         :class:`~posetrack.errors.Interrupted` to stop.
     suite : str, optional
         The suite's name, for the manifest.
     on_written : callable, optional
         Called with the path of each sequence file once it is complete.
+    batch : BatchParams, optional
+        Where the jobs run (:mod:`posetrack.batch`; default: one after another here).
+        The files are the same either way.
 
     Returns
     -------
@@ -217,44 +259,29 @@ def render_jobs(
     ------
     OutputError
         When ``out_dir`` cannot be created or written.
+    TasksFailed
+        On a cluster: the jobs that failed after their retries, by name (the others are
+        written, the manifest is not).
     """
+    prm = batch if batch is not None else BatchParams()
     with output_folder(out_dir) as out:
-        written = []
-        manifest: list[dict[str, Any]] = []
+        tasks = []
         for job in jobs:
-            motion = _load(job.motion)
-            sensor = sensor_for(job.camera, sensor_overrides)
-            inputs = [] if job.motion.startswith("procedural:") else [motion.source.path]
-            if motion.source.skeleton_path is not None:
-                inputs.append(motion.source.skeleton_path)
-            config = {
-                "synth": dataclasses.asdict(job.params),
-                "sensor": dataclasses.asdict(sensor),
-                "scene": dataclasses.asdict(scene),
-                "camera": dataclasses.asdict(job.camera),
-            }
-            prov = make_provenance(command=command, config=config, inputs=inputs)
-            seq = synthesize(
-                motion,
-                job.camera,
-                job.params,
-                sensor,
-                scene,
-                name=job.name,
-                progress=progress,
-                provenance=prov,
-            )
-            path = out / f"{job.name}.h5"
-            write_sequence(seq, path)
-            written.append(path)
-            if on_written is not None:
-                on_written(path)
-            manifest.append(manifest_entry(job, seq, motion, path.name))
+            args = (job, out, scene, sensor_overrides, command)
+            tasks.append(Task(job.name, render_job, args if prm.distributed else (*args, progress)))
+
+        def written(_: int, done: tuple[Path, dict[str, Any]] | TaskFailure) -> None:
+            if on_written is not None and not isinstance(done, TaskFailure):
+                on_written(done[0])
+
+        done = run_tasks(tasks, prm, progress=progress, on_done=written)
+        raise_failures(done)
+        ok = [d for d in done if not isinstance(d, TaskFailure)]
         doc = {
             "kind": "posetrack-synth-manifest",
             "suite": suite,
             "command": command,
-            "sequences": manifest,
+            "sequences": [entry for _, entry in ok],
         }
         write_text_atomic(out / "suite.json", json.dumps(doc, indent=1) + "\n")
-        return written
+        return [path for path, _ in ok]

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 import time
+import weakref
 from collections.abc import Iterator, Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -34,7 +35,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from posetrack.body.mesh import build_mesh
+from posetrack.body.mesh import BodyMesh, build_mesh
 from posetrack.body.skeleton import N_DOF, forward_kinematics, theta_limits
 from posetrack.body.vertex_sets import correspondence_vertices, end_effector_vertices
 from posetrack.camera import Camera, radial_to_z
@@ -298,6 +299,20 @@ class _StageClock:
         return self.ms[stage]
 
 
+# the lookup index of a database (its surface centroids: a second or two to compute),
+# kept while the database object lives, so that a batch of sequences computes it once
+_INDEX_CACHE: weakref.WeakKeyDictionary[PoseDatabase, LookupIndex] = weakref.WeakKeyDictionary()
+
+
+def _lookup_index(db: PoseDatabase, mesh: BodyMesh) -> LookupIndex:
+    """:meth:`LookupIndex.build` of ``db`` on its own body model, once per database."""
+    index = _INDEX_CACHE.get(db)
+    if index is None:
+        index = LookupIndex.build(db, mesh)
+        _INDEX_CACHE[db] = index
+    return index
+
+
 class Tracker:
     """The stateful per-frame tracker (module docstring).
 
@@ -315,7 +330,7 @@ class Tracker:
         self.mesh = build_mesh(self.skeleton)
         self.corr_ids = correspondence_vertices(self.mesh)
         self.ee_ids = end_effector_vertices(self.mesh)
-        self.index = LookupIndex.build(db, self.mesh)
+        self.index = _lookup_index(db, self.mesh)
         self.all_model = SkinModel.build(self.skeleton, self.mesh, np.arange(self.mesh.n_vertices))
         self.corr_model = SkinModel.build(self.skeleton, self.mesh, self.corr_ids)
         self.ee_model = SkinModel.build(self.skeleton, self.mesh, self.ee_ids)

@@ -1,0 +1,93 @@
+"""``posetrack sweep``: track sequences under a grid of tracker configurations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+from posetrack_cli import interrupt
+from posetrack_cli.options import (
+    batch_options,
+    batch_params,
+    command_line,
+    config_option,
+    out_option,
+    quiet_option,
+)
+from posetrack_cli.progress import ClickProgress
+
+from posetrack.batch import raise_failures
+from posetrack.config import Config
+from posetrack.errors import SequenceError
+from posetrack.io.sequence import SequenceReader
+from posetrack.runs import cached_database
+from posetrack.sweep import read_grid, run_sweep
+
+
+@click.command("sweep")
+@click.argument("grid_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+@click.argument("sequences", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
+@click.option(
+    "--db",
+    "db_path",
+    required=True,
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    help="The pose database (posetrack build-db).",
+)
+@out_option("folder", help="Sweep folder: sweep.csv, sweep.md, sweep_<axis>.png, runs/.")
+@click.option(
+    "--sample",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Run this many random points of the grid instead of all of it.",
+)
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the --sample draw.")
+@batch_options
+@config_option
+@quiet_option
+def sweep(
+    grid_path: Path,
+    sequences: tuple[Path, ...],
+    db_path: Path,
+    out_dir: Path,
+    sample: int | None,
+    seed: int,
+    jobs: int,
+    scheduler: str | None,
+    config: Config,
+    quiet: bool,
+) -> None:
+    """Track SEQUENCES (files or folders) under every point of the grid GRID_PATH.
+
+    GRID_PATH is a TOML file of axes, e.g. "localopt.iterations" = [4, 6, 8], plus
+    optional modes = [...] and resolution = [...]; the grid is set on the defaults (or
+    on --config).  A rerun skips the pairs whose scores exist (keyed by the full
+    configuration's hash and the sequence's SHA-256).
+    """
+    base = config.tracker_params
+    grid = read_grid(grid_path, base)
+    files: list[Path] = []
+    for s in sequences:
+        files.extend(sorted(s.glob("*.h5")) if s.is_dir() else [s])
+    if not files:
+        raise click.UsageError("no sequence files (*.h5) found")
+    names: dict[str, Path] = {}
+    for f in files:
+        with SequenceReader(f) as reader:
+            name = reader.sequence.name
+        if name in names:
+            raise SequenceError(f, f"sequence name '{name}' is taken already by {names[name]}")
+        names[name] = f
+    cached_database(db_path)  # a bad database fails here, before any work
+    interrupt.expect_outputs(1, "sweeps", out_dir)
+    with ClickProgress(enabled=not quiet) as bar:
+        outcome = run_sweep(
+            grid, files, db_path, out_dir, base=base, sample=sample, seed=seed,
+            batch=batch_params(jobs, scheduler), command=command_line(), progress=bar,
+        )  # fmt: skip
+    configs = len({r["config"] for r in outcome.rows})
+    click.echo(
+        f"{outcome.files['md']}: {configs} configurations × {len(files)} sequences "
+        f"({outcome.skipped} pairs reused), table {outcome.files['csv']}"
+    )
+    raise_failures(outcome.failures, len(outcome.rows) - outcome.skipped + len(outcome.failures))

@@ -1,0 +1,257 @@
+"""Batch runs: one task per sequence (and mode), in this process or on Dask distributed.
+
+A batch command (``track``, ``synth --suite``, ``evaluate``, ``sweep``) turns its work
+into :class:`Task` s, each a module-level function and its arguments (both pickled to
+the workers), and hands them to :func:`run_tasks`:
+
+- ``jobs = 1`` without a scheduler (the default) runs them one after another in this
+  process, exactly as a plain loop would: Dask is not imported, a task's exception
+  propagates, and the caller's ``progress`` sees each task's own stages (frames).
+- ``jobs = N > 1`` starts a ``distributed.LocalCluster`` of N single-threaded worker
+  processes on this machine; ``scheduler = "tcp://host:8786"`` connects to a running
+  Dask scheduler instead (its workers must see the same paths).  Each task runs on a
+  worker; what it writes it writes there, with the atomic writes of
+  :mod:`posetrack.io.atomic`, so a worker that dies mid-task leaves no half-written
+  file, and the scheduler runs the task again elsewhere.  A task that raises is retried
+  ``retries`` times; after that it is returned as a :class:`TaskFailure` naming the task,
+  and the other tasks still finish.  ``progress`` counts finished tasks (stage
+  ``"tasks"``).
+
+Dask is an optional dependency (``pip install posetrack[cluster]``, which ``make install``
+includes); asking for ``jobs > 1`` or a scheduler without it raises
+:class:`~posetrack.errors.ConfigError`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import uuid
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any, Generic, TypeVar
+
+from posetrack.errors import ConfigError, TasksFailed
+from posetrack.progress import Progress, report
+
+T = TypeVar("T")
+
+__all__ = ["BatchParams", "Task", "TaskFailure", "raise_failures", "run_tasks"]
+
+#: Stage name of the finished-task count that :func:`run_tasks` reports on a cluster.
+TASKS_STAGE = "tasks"
+
+
+@dataclass(frozen=True)
+class BatchParams:
+    """Where and how a batch runs.
+
+    Attributes
+    ----------
+    jobs : int
+        Worker processes of a local cluster; 1 (the default) runs in this process.
+    scheduler : str or None
+        Address of a running Dask scheduler (``tcp://host:port``); overrides ``jobs``.
+    retries : int
+        How many times a task that raised is run again on a cluster before it is
+        reported as failed.  A task whose worker dies is rescheduled by Dask itself (up
+        to ``retries + 1`` lost workers: ``distributed.scheduler.allowed-failures``).
+    connect_timeout_s : float
+        How long to wait for the scheduler at ``scheduler``, seconds.
+    """
+
+    jobs: int = 1
+    scheduler: str | None = None
+    retries: int = 2
+    connect_timeout_s: float = 30.0
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.jobs, int) or self.jobs < 1:
+            raise ConfigError(f"jobs must be an integer >= 1, got {self.jobs!r}")
+        if self.scheduler is not None and not self.scheduler.strip():
+            raise ConfigError("the scheduler address is empty")
+        if not isinstance(self.retries, int) or self.retries < 0:
+            raise ConfigError(f"retries must be an integer >= 0, got {self.retries!r}")
+        if not (math.isfinite(self.connect_timeout_s) and self.connect_timeout_s > 0):
+            raise ConfigError(f"connect_timeout_s must be > 0, got {self.connect_timeout_s}")
+
+    @property
+    def distributed(self) -> bool:
+        """Whether the tasks run on Dask workers (not in this process)."""
+        return self.jobs > 1 or self.scheduler is not None
+
+
+@dataclass(frozen=True)
+class Task(Generic[T]):
+    """One unit of a batch: ``fn(*args)``.
+
+    Attributes
+    ----------
+    name : str
+        What the task is, for progress and failure messages (e.g. a sequence name).
+    fn : callable
+        A module-level function (it is pickled by reference to the workers).
+    args : tuple
+        Its arguments (pickled by value: paths, parameter dataclasses, strings).
+    """
+
+    name: str
+    fn: Callable[..., T]
+    args: tuple[Any, ...] = ()
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """A task that failed on a cluster after its retries.
+
+    Attributes
+    ----------
+    name : str
+        The task's name.
+    message : str
+        One line: the exception's type and message (or the lost worker's).
+    """
+
+    name: str
+    message: str
+
+
+def run_tasks(
+    tasks: Sequence[Task[T]],
+    params: BatchParams | None = None,
+    *,
+    progress: Progress | None = None,
+    on_done: Callable[[int, T | TaskFailure], None] | None = None,
+) -> list[T | TaskFailure]:
+    """Run every task (module docstring), results in task order.
+
+    Parameters
+    ----------
+    tasks : sequence of Task
+    params : BatchParams, optional
+        Default: one job, in this process.
+    progress : Progress, optional
+        In this process it is passed on to nobody (the tasks take their own); on a
+        cluster it gets ``("tasks", done, total)`` as tasks finish.  It may raise
+        :class:`~posetrack.errors.Interrupted`: the remaining tasks are cancelled.
+    on_done : callable, optional
+        Called with (task index, result or failure) as each task finishes, in the order
+        they finish.
+
+    Returns
+    -------
+    list
+        Per task, its return value, or a :class:`TaskFailure` (cluster runs only: in
+        this process an exception propagates).
+
+    Examples
+    --------
+    >>> run_tasks([Task("two", pow, (2, 1)), Task("eight", pow, (2, 3))])
+    [2, 8]
+    """
+    prm = params if params is not None else BatchParams()
+    if not prm.distributed or not tasks:
+        out: list[T | TaskFailure] = []
+        for i, task in enumerate(tasks):
+            value = task.fn(*task.args)
+            out.append(value)
+            if on_done is not None:
+                on_done(i, value)
+        return out
+    return _run_on_dask(tasks, prm, progress, on_done)
+
+
+def raise_failures(done: Sequence[object], total: int | None = None) -> None:
+    """Raise :class:`~posetrack.errors.TasksFailed` if any of ``done`` is a TaskFailure
+    (``total``: the run's task count, default ``len(done)``)."""
+    failed = [(d.name, d.message) for d in done if isinstance(d, TaskFailure)]
+    if failed:
+        raise TasksFailed(failed, len(done) if total is None else total)
+
+
+def _run_on_dask(
+    tasks: Sequence[Task[T]],
+    prm: BatchParams,
+    progress: Progress | None,
+    on_done: Callable[[int, T | TaskFailure], None] | None,
+) -> list[T | TaskFailure]:
+    """The cluster branch of :func:`run_tasks`."""
+    try:
+        import dask
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as exc:  # pragma: no cover - the cluster extra is installed in CI
+        raise ConfigError(
+            "parallel runs need Dask distributed: pip install 'posetrack[cluster]'"
+        ) from exc
+    results: dict[int, T | TaskFailure] = {}
+    settings = {
+        "distributed.scheduler.allowed-failures": prm.retries + 1,
+        "distributed.worker.daemon": False,
+    }
+    with dask.config.set(settings):
+        if prm.scheduler is not None:
+            try:
+                client = Client(prm.scheduler, timeout=f"{prm.connect_timeout_s}s")
+            except OSError as err:
+                raise ConfigError(
+                    f"cannot reach the Dask scheduler at {prm.scheduler}: {err}"
+                ) from err
+            cluster = None
+        else:
+            cluster = LocalCluster(
+                n_workers=prm.jobs,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.CRITICAL,
+                env=_worker_env(),
+            )
+            client = Client(cluster)
+        futures: dict[Any, int] = {}
+        try:
+            run = uuid.uuid4().hex[:8]
+            for i, t in enumerate(tasks):
+                fut = client.submit(
+                    t.fn, *t.args, key=f"posetrack-{run}-{i}-{t.name}", retries=prm.retries,
+                    pure=False,
+                )  # fmt: skip
+                futures[fut] = i
+            report(progress, TASKS_STAGE, 0, len(tasks))
+            for done, fut in enumerate(as_completed(list(futures)), start=1):
+                i = futures[fut]
+                value: T | TaskFailure
+                if fut.status == "finished":
+                    value = fut.result()
+                else:
+                    value = TaskFailure(tasks[i].name, _one_line(fut.exception()))
+                results[i] = value
+                if on_done is not None:
+                    on_done(i, value)
+                report(progress, TASKS_STAGE, done, len(tasks))
+        except BaseException:
+            client.cancel(list(futures))
+            raise
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    return [results[i] for i in range(len(tasks))]
+
+
+def _one_line(err: BaseException | None) -> str:
+    """``Type: first line of the message``."""
+    if err is None:
+        return "failed"
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+
+
+def _worker_env() -> dict[str, str]:
+    """Environment of local workers: one thread each for numpy's and numba's pools."""
+    env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
+    env["NUMBA_NUM_THREADS"] = "1"
+    for key in ("POSETRACK_DATA", "NUMBA_CACHE_DIR"):
+        if key in os.environ:
+            env[key] = os.environ[key]
+    return env
