@@ -88,5 +88,6 @@ def params_from_mapping(
             for k, v in mapping.items()
         }
         return dataclasses.replace(start, **values)  # type: ignore[type-var]
-    except (ValueError, TypeError) as exc:
+    except (ValueError, TypeError, ConfigError) as exc:
+        # the dataclass's own check names the field and the value: add the place
         raise ConfigError(f"{where}: {exc}") from exc

@@ -37,6 +37,7 @@ def test_load(tmp_path: Path) -> None:
         ("[database]\nthreshold_m = -1.0\n", "threshold_m must be > 0"),
         ("[model]\nheight_scale = 9.0\n", "height_scale"),
         ("[database\n", "not valid TOML"),
+        ("[tracker]\nmode = 'sideways'\n", r"\[tracker\]: tracker mode must be hybrid"),
     ],
 )
 def test_errors_name_file_and_key(tmp_path: Path, text: str, match: str) -> None:
@@ -45,6 +46,7 @@ def test_errors_name_file_and_key(tmp_path: Path, text: str, match: str) -> None
     with pytest.raises(ConfigError, match=match) as info:
         load_config(p)
     assert "\n" not in str(info.value)
+    assert str(info.value).startswith(str(p))
 
 
 def test_missing_file(tmp_path: Path) -> None:
