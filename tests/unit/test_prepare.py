@@ -15,6 +15,7 @@ from posetrack.synth.scene import SceneParams
 from posetrack.synth.sensor import SensorParams, sensor_profile
 from posetrack.synth.suites import procedural_as_motion
 from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking import prepare as P
 from posetrack.tracking.frames import cam_to_world
 from posetrack.tracking.prepare import Contour, PreparedFrame, PrepParams, Resolution, prepare
 
@@ -225,8 +226,9 @@ def test_plane_as_z_and_as_radial_depth_give_the_same_cloud_in_w() -> None:
     z = np.full(cam_z.shape, 2.0)
     r = z_to_radial(z, cam_r)
     bg = np.zeros(cam_z.shape)  # no background: everything within range is foreground
-    a = prepare(z, bg, cam_z)
-    b = prepare(r, bg, cam_r)
+    whole = PrepParams(point_budget=0)  # every pixel of the plane, no reduction
+    a = prepare(z, bg, cam_z, whole)
+    b = prepare(r, bg, cam_r, whole)
     assert a.n_points == b.n_points == cam_z.width * cam_z.height
     np.testing.assert_allclose(a.cloud_w, b.cloud_w, rtol=0, atol=1e-9)
     np.testing.assert_allclose(a.cloud_w[:, 2], -2.0, rtol=0, atol=1e-9)
@@ -278,8 +280,8 @@ def test_half_resolution_plane() -> None:
     z = np.full(cam.shape, 2.0)
     r = z_to_radial(z, cam)
     bg = np.full(cam.shape, 4.0)
-    full = prepare(r, bg, cam)
-    half = prepare(r, bg, cam, PrepParams(resolution="half"))
+    full = prepare(r, bg, cam, PrepParams(point_budget=0))
+    half = prepare(r, bg, cam, PrepParams(resolution="half", point_budget=0))
     assert half.mask.shape == (72, 88) and half.points_cam.shape == (72, 88, 3)
     assert half.camera == cam.scaled(0.5)
     assert half.camera.fx == pytest.approx(cam.fx / 2)
@@ -315,6 +317,99 @@ def test_half_resolution_of_an_odd_image_drops_the_last_row_and_column() -> None
     out = prepare(np.full((7, 5), 2.0), np.zeros((7, 5)), cam, PrepParams(resolution="half"))
     assert out.camera.shape == (3, 2) and out.mask.shape == (3, 2)
     assert out.camera == dataclasses.replace(cam, width=4, height=6).scaled(0.5)
+
+
+def test_a_point_budget_reduces_by_the_smallest_block_that_fits() -> None:
+    cam = camera_profile("kinect1")  # 640 x 480
+    z = np.full(cam.shape, 2.0)
+    d = z_to_radial(z, cam) if cam.depth_kind == "radial" else z
+    bg = np.full(cam.shape, 4.0)
+    n_full = cam.width * cam.height
+    # 307,200 points: 8×8 blocks give 4,800 points, 7×7 blocks 6,164 (over 6,000)
+    out = prepare(d, bg, cam, PrepParams(point_budget=6000))
+    assert out.mask.shape == (60, 80) and out.n_points == 4800 <= 6000
+    assert out.camera == cam.scaled(1 / 8)
+    assert (n_full // 49) > 6000  # so 7 would not do
+    np.testing.assert_allclose(out.cloud_w[:, 2], -2.0, rtol=0, atol=1e-9)
+    # each reduced pixel's ray is its block's centre ray
+    full = prepare(d, bg, cam, PrepParams(point_budget=0))
+    blocks = full.points_cam.reshape(60, 8, 80, 8, 3).mean(axis=(1, 3))
+    np.testing.assert_allclose(out.points_cam, blocks, rtol=0, atol=1e-9)
+    # a cloud within the budget is left as it is, bit for bit
+    small = prepare(d, bg, cam, PrepParams(point_budget=n_full))
+    np.testing.assert_array_equal(small.cloud_w, full.cloud_w)
+    assert small.camera == cam
+
+
+def test_a_budget_of_two_by_two_blocks_is_half_resolution_exactly(
+    wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray],
+) -> None:
+    cam, _, noisy, bg = wave_pair
+    for k in (0, len(noisy) // 2):
+        n = prepare(noisy[k], bg, cam).n_points
+        budget = prepare(noisy[k], bg, cam, PrepParams(point_budget=n // 4 + 1))
+        half = prepare(noisy[k], bg, cam, PrepParams(resolution="half"))
+        assert budget.camera == half.camera
+        np.testing.assert_array_equal(budget.mask, half.mask)
+        np.testing.assert_array_equal(budget.cloud_w, half.cloud_w)
+
+
+def test_a_larger_block_keeps_half_of_its_pixels_rule() -> None:
+    cam = _cam(3, 3)
+    bg = np.full((3, 3), 5.0)
+    d = np.full((3, 3), 5.0)
+    d.flat[[0, 1, 2, 4, 8]] = [2.0, 2.6, 2.2, 2.4, 3.0]  # 5 of 9: foreground (needs 5)
+    out = prepare(d, bg, cam, dataclasses.replace(RAW, point_budget=1))
+    assert out.mask.tolist() == [[True]] and out.points_cam[0, 0, 2] == 2.4  # lower median
+    # 5 points again (so 3×3 blocks), but one in the 4th column, which no block covers:
+    # 4 of 9 is below the share of half_min_pixels (2 of 4)
+    cam4 = _cam(4, 3)
+    d4 = np.full((3, 4), 5.0)
+    d4[0, :3], d4[1, 1], d4[0, 3] = (2.0, 2.6, 2.2), 2.4, 2.1
+    out = prepare(d4, np.full((3, 4), 5.0), cam4, dataclasses.replace(RAW, point_budget=1))
+    assert out.mask.shape == (1, 1) and out.n_points == 0
+
+
+def _whole_image_prepare(
+    d: np.ndarray, bg: np.ndarray, cam: Camera, prm: PrepParams
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Steps 2-7 on the whole image (what prepare does on the foreground's window)."""
+    fg = P._foreground(d, bg, prm.margin_m, prm.max_range_m)
+    mask = P._contour(d, fg, prm)
+    z = P._to_z(d, mask, cam.depth_kind == "radial", cam.fx, cam.fy, cam.cx, cam.cy)
+    if prm.median:
+        z = P._median3(z, mask)
+    out = cam
+    s = P.reduction_factor(int(mask.sum()), prm.resolution, prm.point_budget)
+    if s > 1:
+        out = P._reduced_camera(cam, s)
+        z, mask = P._reduce(z, mask, s, -(-prm.half_min_pixels * s * s // 4))
+    return P._cloud(z, mask, out.fx, out.fy, out.cx, out.cy, prm.cloud_scale)
+
+
+@pytest.mark.parametrize("contour", ["mixed", "erode", "none"])
+@pytest.mark.parametrize(("resolution", "budget"), [("full", 0), ("half", 0), ("full", 300)])
+def test_the_foreground_window_gives_the_whole_images_values(
+    wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray],
+    contour: Contour,
+    resolution: Resolution,
+    budget: int,
+) -> None:
+    cam, _, noisy, bg = wave_pair
+    prm = PrepParams(contour=contour, resolution=resolution, point_budget=budget)
+    # a person in the middle, and one cut by the image's top and left border
+    shifted = np.roll(noisy[5], (-60, -70), axis=(0, 1))
+    edge = np.where(np.arange(cam.height)[:, None] < 80, shifted, bg)
+    for d in (noisy[0], noisy[len(noisy) // 2], edge.astype(np.float64)):
+        got = prepare(d, bg, cam, prm)
+        pts, cloud, index, centroid = _whole_image_prepare(
+            np.asarray(d, dtype=np.float64), bg.astype(np.float64), cam, prm
+        )
+        assert got.n_points > 0
+        np.testing.assert_array_equal(got.points_cam, pts)
+        np.testing.assert_array_equal(got.cloud_w, cloud)
+        np.testing.assert_array_equal(got.pixel_index, index)
+        np.testing.assert_array_equal(got.centroid_w, centroid)
 
 
 # --- bad frames -------------------------------------------------------------------------
