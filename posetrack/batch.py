@@ -24,11 +24,15 @@ includes); asking for ``jobs > 1`` or a scheduler without it raises
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import os
+import signal
+import threading
+import time
 import uuid
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Generic, TypeVar
 
@@ -41,6 +45,10 @@ __all__ = ["BatchParams", "Task", "TaskFailure", "raise_failures", "run_tasks"]
 
 #: Stage name of the finished-task count that :func:`run_tasks` reports on a cluster.
 TASKS_STAGE = "tasks"
+#: Seconds between looks at the cluster while no task finishes (each a progress report).
+_POLL_S = 0.2
+#: Seconds the cluster gets to shut down after Ctrl-C before its workers are killed.
+_STOP_TIMEOUT_S = 2.0
 
 
 @dataclass(frozen=True)
@@ -185,10 +193,7 @@ def _run_on_dask(
             "parallel runs need Dask distributed: pip install 'posetrack[cluster]'"
         ) from exc
     results: dict[int, T | TaskFailure] = {}
-    settings = {
-        "distributed.scheduler.allowed-failures": prm.retries + 1,
-        "distributed.worker.daemon": False,
-    }
+    settings = {"distributed.scheduler.allowed-failures": prm.retries + 1}
     with dask.config.set(settings):
         if prm.scheduler is not None:
             try:
@@ -199,16 +204,20 @@ def _run_on_dask(
                 ) from err
             cluster = None
         else:
-            cluster = LocalCluster(
-                n_workers=prm.jobs,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.CRITICAL,
-                env=_worker_env(),
-            )
+            with _workers_ignore_ctrl_c():
+                cluster = LocalCluster(
+                    n_workers=prm.jobs,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.CRITICAL,
+                    env=_worker_env(),
+                )
             client = Client(cluster)
+        # the local workers' processes, to be killed at once after Ctrl-C
+        pids = list(client.run(os.getpid).values()) if cluster is not None else []
         futures: dict[Any, int] = {}
+        stopped = False
         try:
             run = uuid.uuid4().hex[:8]
             for i, t in enumerate(tasks):
@@ -218,25 +227,56 @@ def _run_on_dask(
                 )  # fmt: skip
                 futures[fut] = i
             report(progress, TASKS_STAGE, 0, len(tasks))
-            for done, fut in enumerate(as_completed(list(futures)), start=1):
-                i = futures[fut]
-                value: T | TaskFailure
-                if fut.status == "finished":
-                    value = fut.result()
-                else:
-                    value = TaskFailure(tasks[i].name, _one_line(fut.exception()))
-                results[i] = value
-                if on_done is not None:
-                    on_done(i, value)
-                report(progress, TASKS_STAGE, done, len(tasks))
+            finished = as_completed(list(futures))
+            done = 0
+            while done < len(tasks):
+                batch = finished.next_batch(block=False)
+                if not batch:
+                    # nothing finished yet: a safe point to stop at (Ctrl-C) all the same
+                    time.sleep(_POLL_S)
+                    report(progress, TASKS_STAGE, done, len(tasks))
+                    continue
+                for fut in batch:
+                    i = futures[fut]
+                    value: T | TaskFailure
+                    if fut.status == "finished":
+                        value = fut.result()
+                    else:
+                        value = TaskFailure(tasks[i].name, _one_line(fut.exception()))
+                    results[i] = value
+                    done += 1
+                    if on_done is not None:
+                        on_done(i, value)
+                    report(progress, TASKS_STAGE, done, len(tasks))
         except BaseException:
+            stopped = True
             client.cancel(list(futures))
             raise
         finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            _close(client, cluster, pids if stopped else None)
     return [results[i] for i in range(len(tasks))]
+
+
+def _close(client: Any, cluster: Any, kill: list[int] | None) -> None:
+    """Close the client and a local cluster.  Stopped (Ctrl-C, an error here: ``kill``
+    holds the local workers' process ids), the workers are killed first, since their
+    tasks' results are not wanted, and closing gets :data:`_STOP_TIMEOUT_S`."""
+    if kill is None:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+        return
+    # the scheduler of a local cluster lives in this process: its complaints about the
+    # workers that are gone are no news
+    logging.getLogger("distributed").setLevel(logging.CRITICAL + 1)
+    for pid in kill:
+        with contextlib.suppress(OSError):
+            os.kill(pid, signal.SIGKILL)
+    with contextlib.suppress(Exception):
+        client.close(timeout=_STOP_TIMEOUT_S)
+    if cluster is not None:
+        with contextlib.suppress(Exception):
+            cluster.close(timeout=_STOP_TIMEOUT_S)
 
 
 def _one_line(err: BaseException | None) -> str:
@@ -245,6 +285,23 @@ def _one_line(err: BaseException | None) -> str:
         return "failed"
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0]}" if text else type(err).__name__
+
+
+@contextlib.contextmanager
+def _workers_ignore_ctrl_c() -> Iterator[None]:
+    """Ignore SIGINT while the local workers start, so that they inherit the ignoring.
+
+    Ctrl-C in a terminal reaches every process of the foreground group: the workers must
+    leave it to this process, which cancels the tasks and closes the cluster.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 def _worker_env() -> dict[str, str]:

@@ -239,3 +239,56 @@ def test_a_worker_killed_mid_task_loses_nothing(
     )
     _same_results(quick["serial"], out)
     assert stdout.decode().count("frames,") == 2
+
+
+def _group_alive(pgid: int) -> list[int]:
+    """Processes of the process group ``pgid`` (from /proc)."""
+    alive = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            alive.append(int(stat.parent.name))
+    return alive
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="reads the process table from /proc")
+def test_ctrl_c_stops_a_local_cluster_run_and_its_workers(
+    quick: dict[str, Path], tmp_path: Path
+) -> None:
+    out = tmp_path / "stopped"
+    cmd = [str(Path(sys.executable).with_name("posetrack")), "track", str(quick["seq"]), "--db",
+           str(quick["db"]), "--out", str(out), "--jobs", "2", "--mode", "local"]  # fmt: skip
+    # a session of its own: Ctrl-C in a terminal reaches the whole process group
+    proc = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True
+    )
+    try:
+        assert proc.stderr is not None
+        seen = b""
+        deadline = time.monotonic() + 120
+        while b"tasks" not in seen and time.monotonic() < deadline:  # the bar has started
+            chunk = os.read(proc.stderr.fileno(), 256)
+            assert chunk, f"the command ended first: {seen.decode()}"
+            seen += chunk
+        os.killpg(proc.pid, signal.SIGINT)
+        _, rest_err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    err = (seen + rest_err).decode()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err, err
+    last = [ln for ln in err.splitlines() if ln.strip()][-1]
+    assert last.startswith("interrupted; "), err
+    written = sorted(out.glob("*.h5")) if out.exists() else []
+    assert last == (f"interrupted; {len(written)} of 2 results written to {out}" if written
+                    else "interrupted; nothing written")  # fmt: skip
+    assert not [p for p in (out.iterdir() if out.exists() else []) if p.name.startswith(".")]
+    deadline = time.monotonic() + 10
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _group_alive(proc.pid) == []  # no worker left behind
