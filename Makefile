@@ -4,6 +4,8 @@ VENV    ?= .venv
 BIN     := $(VENV)/bin
 DATA    ?= $(if $(POSETRACK_DATA),$(POSETRACK_DATA),../shared/datasets)
 OUT     ?= results/demo
+# worker processes of the demo (empty: one per core)
+JOBS    ?=
 
 .PHONY: install test test-fast lint bench bench-accuracy demo demo-quick baseline fetch-cmu clean
 
@@ -21,17 +23,18 @@ test-fast: install  ## the unit tests without the slow ones, on every core (unde
 lint: install  ## ruff + mypy
 	$(BIN)/ruff check posetrack cli tests benchmarks && $(BIN)/mypy
 
-bench: install  ## benchmarks, figures in results/bench/*.json
+bench: install  ## benchmarks, figures in results/bench/*.json (parallel.json: --jobs 1 against 2)
 	$(BIN)/python benchmarks/run.py --out results/bench
+	POSETRACK_DATA=$(DATA) $(BIN)/python benchmarks/parallel.py --out results/bench
 
 bench-accuracy: install  ## tracking accuracy, standard suite, seeds 0-2, three modes (results/bench/accuracy.json)
 	POSETRACK_DATA=$(DATA) $(BIN)/python benchmarks/accuracy.py --out results/bench
 
 demo: install  ## the main job end to end: database, standard suite, tracking (3 modes), report
-	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) bash scripts/demo.sh
+	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) JOBS=$(JOBS) bash scripts/demo.sh
 
 demo-quick: install  ## the same on the quick suite (CI)
-	BIN=$(BIN) OUT=$(OUT)-quick DATA=$(DATA) SUITE=quick bash scripts/demo.sh
+	BIN=$(BIN) OUT=$(OUT)-quick DATA=$(DATA) JOBS=$(JOBS) SUITE=quick bash scripts/demo.sh
 
 baseline: demo-quick  ## refresh the committed baseline report of the quick suite
 	mkdir -p results/baseline && cp $(OUT)-quick/report/report.json results/baseline/report.json
