@@ -104,6 +104,43 @@ def test_local_cluster_gives_the_serial_results(quick: dict[str, Path], tmp_path
     _same_sweep(quick["sweep"], sweep)
 
 
+def _datasets(path: Path) -> dict[str, np.ndarray]:
+    import h5py
+
+    out: dict[str, np.ndarray] = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(
+            lambda name, obj: out.update({name: obj[()]}) if isinstance(obj, h5py.Dataset) else None
+        )
+    return out
+
+
+def test_local_cluster_renders_and_evaluates_as_one_process(
+    quick: dict[str, Path], cmu_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("POSETRACK_DATA", str(cmu_dir.parent))
+    seq = tmp_path / "seq"
+    _ok(["synth", "--suite", "quick", "--max-seconds", "0.7", "--out", str(seq), "--jobs", "2",
+         "-q"])  # fmt: skip
+    serial = sorted(quick["seq"].glob("*.h5"))
+    assert [p.name for p in sorted(seq.glob("*.h5"))] == [p.name for p in serial]
+    for p in serial:
+        a, b = _datasets(p), _datasets(seq / p.name)
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a), p.name
+    manifest = [
+        json.loads((d / "suite.json").read_text())["sequences"] for d in (seq, quick["seq"])
+    ]
+    assert manifest[0] == manifest[1]
+    reports = []
+    for jobs in ("1", "2"):
+        out = tmp_path / f"report{jobs}"
+        _ok(["evaluate", str(quick["serial"]), "--out", str(out), "--jobs", jobs, "-q"])
+        doc = json.loads((out / "report.json").read_text())
+        doc.pop("provenance")
+        reports.append(doc)
+    assert reports[0] == reports[1]
+
+
 def test_a_resumed_sweep_reuses_every_pair(quick: dict[str, Path], tmp_path: Path) -> None:
     runs = sorted((quick["sweep"] / "runs").glob("*.h5"))
     assert len(runs) == 8
