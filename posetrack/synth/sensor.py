@@ -209,28 +209,302 @@ def sensor_profile(camera_name: str) -> SensorParams:
         ) from None
 
 
+# Implementation
+# --------------
+# The output is that of the plain whole-array numpy formulation of the effects (a copy
+# of which the tests compare with, bit for bit): the random draws are the same values
+# of the same generators in the same order, and the arithmetic is the same IEEE
+# operations in the same order (numpy's ``(d / 2) ** 2`` is one multiplication),
+# compiled by numba, which neither contracts ``a·b + c`` into a fused multiply-add nor
+# reassociates without ``fastmath``.  ``error_model="numpy"`` only lets ``1 / 0`` be
+# ``inf`` as in numpy, instead of a checked Python error, so that the loops have no
+# branches and vectorise.
+#
+# :func:`_image_pass` goes once through the image, row by row.  It draws the row's
+# normal and dropout values from the two numpy generators themselves (numba's
+# ``Generator.standard_normal`` and ``random`` are ports of numpy's algorithms that
+# advance the generator's own bit generator, so one value at a time in raster order
+# gives the values of numpy's one draw for the whole image; the normals cost about half
+# as much as in numpy's own loop), checks the depths, applies effects 2, 3, 4 and 6 to
+# every pixel as if it were not an edge pixel, and finds the edge pixels.  The 3×3
+# range is separable (a minimum of minima is the minimum), so the 1×3 range of each row
+# is computed once into a ring of three rows that the 3×1 pass reads; minima and maxima
+# are exact, so these are the values of a direct 3×3 loop.  Once all edge pixels are
+# known, their draws are made and :func:`_edge_pixels` redoes them from their mixed
+# depths, with their holes.
+
+
 @numba.njit(cache=True)
-def _neighbourhood_range(d: FloatArray) -> tuple[FloatArray, FloatArray]:
-    """Smallest and largest valid (> 0) depth of each 3×3 neighbourhood (±inf if none)."""
+def _row_range(
+    row: FloatArray, pad_min: FloatArray, pad_max: FloatArray, lo: FloatArray, hi: FloatArray
+) -> None:
+    """1×3 minimum and maximum of the valid (> 0) depths of one row (±inf if none).
+
+    Parameters
+    ----------
+    row : (W,) float64
+        Depths, metres, 0 = no return.
+    pad_min, pad_max : (W + 2,) float64
+        Work rows.
+    lo, hi : (W,) float64
+        Output: the minimum and maximum of each 1×3 window, metres.
+    """
+    w = row.shape[0]
+    pad_min[0] = np.inf
+    pad_max[0] = -np.inf
+    pad_min[w + 1] = np.inf
+    pad_max[w + 1] = -np.inf
+    for u in range(w):
+        x = row[u]
+        pad_min[u + 1] = x if x > 0.0 else np.inf
+        pad_max[u + 1] = x if x > 0.0 else -np.inf
+    for u in range(w):
+        a, b, c = pad_min[u], pad_min[u + 1], pad_min[u + 2]
+        a = a if a < b else b
+        lo[u] = a if a < c else c
+        a, b, c = pad_max[u], pad_max[u + 1], pad_max[u + 2]
+        a = a if a > b else b
+        hi[u] = a if a > c else c
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _chain(
+    x: float,
+    z: float,
+    u: float,
+    bias: bool,
+    bias_m: float,
+    bias_per_m: float,
+    noise: bool,
+    sigma_at_2m_m: float,
+    quant: int,
+    quant_step_m: float,
+    q_per_m: float,
+    dropout: bool,
+    dropout_prob: float,
+) -> float:
+    """Effects 2, 3, 4 and 6 on the (possibly mixed) depth ``x`` of a valid pixel, metres.
+
+    ``z`` is the pixel's standard normal draw, ``u`` its uniform dropout draw (either
+    is ignored when its effect is off), ``quant`` is 0 (off), 1 (fixed) or 2
+    (disparity).  Scalars only: an array argument would cost a reference count per
+    pixel.
+    """
+    if bias:
+        x = x + bias_m + bias_per_m * x
+    if noise:
+        half = x / 2.0
+        x = x + sigma_at_2m_m * (half * half) * z
+    x = 0.0 if x <= 0.0 else x
+    if quant == 1:
+        x = np.rint(x / quant_step_m) * quant_step_m
+    elif quant == 2:
+        level = np.rint(1.0 / (q_per_m * x))  # +inf where x == 0
+        ok = (level < np.inf) & (level > 0.0)
+        x = 1.0 / (q_per_m * level) if ok else 0.0
+    if dropout:
+        x = 0.0 if u < dropout_prob else x
+    return x
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _image_pass(
+    d: FloatArray,
+    g_noise: np.random.Generator,
+    g_drop: np.random.Generator,
+    out: NDArray[np.floating],
+    find_edges: bool,
+    threshold_m: float,
+    bias: bool,
+    bias_m: float,
+    bias_per_m: float,
+    noise: bool,
+    sigma_at_2m_m: float,
+    quant: int,
+    quant_step_m: float,
+    q_per_m: float,
+    dropout: bool,
+    dropout_prob: float,
+) -> tuple[int, NDArray[np.int64], FloatArray]:
+    """Apply the non-edge effects to every pixel and find the edge pixels.
+
+    Parameters
+    ----------
+    d : (H, W) float64
+        Clean depth, metres, 0 = no return.
+    g_noise, g_drop : numpy.random.Generator
+        The generators of the noise and of the dropouts: with the effect on, one
+        standard normal value, resp. one uniform value, is drawn per pixel (raster
+        order).
+    out : (H, W) float32 or float64
+        Output: the measured depth as if no pixel were an edge pixel (rounded to the
+        array's type), metres, 0 = no return.
+    find_edges : bool
+        Whether to find the edge pixels.
+    threshold_m : float
+        Edge threshold on ``max − min`` of the valid 3×3 neighbourhood, metres.
+    bias, bias_m, bias_per_m, noise, sigma_at_2m_m, quant_step_m, q_per_m, dropout,
+    dropout_prob : bool or float
+        The fields of :class:`SensorParams` (``sigma_at_2m_m`` is
+        ``noise_sigma_at_2m_m``, ``q_per_m`` is ``quant_disparity_per_m``).
+    quant : int
+        0 (no quantisation), 1 (``"fixed"``) or 2 (``"disparity"``).
+
+    Returns
+    -------
+    n_edge : int
+        Number of edge pixels ``E``, or -1 if a depth is not finite or < 0 (the other
+        outputs are then incomplete).
+    edge_index : (E,) int64
+        Flat (raster-order) indices of the edge pixels, increasing.
+    edge_values : (4, E) float64
+        For the same pixels: the smallest and largest valid depth of the 3×3
+        neighbourhood (metres), the normal draw and the dropout draw.
+    """
     h, w = d.shape
-    lo = np.empty((h, w))
-    hi = np.empty((h, w))
+    n_cap = h * w if find_edges else 0
+    edge_index = np.empty(n_cap, dtype=np.int64)
+    edge_f = np.empty((4, n_cap))
+    # the 1×3 minima of row r in row r % 3 of the ring, its maxima in row 3 + r % 3,
+    # then the 3×3 minima and maxima of the current row
+    ring = np.empty((8, w))
+    pad = np.empty((2, w + 2))
+    lo, hi = ring[6], ring[7]
+    z = np.zeros(w)  # stays 0 (and unused) without noise
+    du = np.ones(w)  # stays 1 (and unused) without dropouts
+    n_edge = 0
     for v in range(h):
-        v0, v1 = max(v - 1, 0), min(v + 2, h)
+        row = d[v]
+        o = out[v]
+        bad = 0
         for u in range(w):
-            a = np.inf
-            b = -np.inf
-            for vv in range(v0, v1):
-                for uu in range(max(u - 1, 0), min(u + 2, w)):
-                    x = d[vv, uu]
-                    if x > 0.0:
-                        if x < a:
-                            a = x
-                        if x > b:
-                            b = x
-            lo[v, u] = a
-            hi[v, u] = b
-    return lo, hi
+            bad += not ((row[u] >= 0.0) & (row[u] < np.inf))  # also true for NaN
+        if bad:
+            return -1, edge_index[:0], edge_f[:, :0]
+        if noise:
+            for u in range(w):
+                z[u] = g_noise.standard_normal()
+        if dropout:
+            for u in range(w):
+                du[u] = g_drop.random()
+        # one loop per quantisation mode, whose constant ``quant`` lets the compiler
+        # drop the other modes' branches
+        if quant == 0:
+            for u in range(w):
+                x = _chain(
+                    row[u], z[u], du[u], bias, bias_m, bias_per_m, noise, sigma_at_2m_m,
+                    0, quant_step_m, q_per_m, dropout, dropout_prob,
+                )  # fmt: skip
+                o[u] = x if row[u] > 0.0 else 0.0
+        elif quant == 1:
+            for u in range(w):
+                x = _chain(
+                    row[u], z[u], du[u], bias, bias_m, bias_per_m, noise, sigma_at_2m_m,
+                    1, quant_step_m, q_per_m, dropout, dropout_prob,
+                )  # fmt: skip
+                o[u] = x if row[u] > 0.0 else 0.0
+        else:
+            for u in range(w):
+                x = _chain(
+                    row[u], z[u], du[u], bias, bias_m, bias_per_m, noise, sigma_at_2m_m,
+                    2, quant_step_m, q_per_m, dropout, dropout_prob,
+                )  # fmt: skip
+                o[u] = x if row[u] > 0.0 else 0.0
+        if not find_edges:
+            continue
+        # the 1×3 ranges of row 0 (first) and of row v + 1; at the first and the last
+        # row the missing neighbour row is replaced by the row itself, which leaves a
+        # range as it is
+        if v == 0:
+            _row_range(row, pad[0], pad[1], ring[0], ring[3])
+        if v + 1 < h:
+            s = (v + 1) % 3
+            _row_range(d[v + 1], pad[0], pad[1], ring[s], ring[3 + s])
+        m = v % 3
+        t = (v + 2) % 3 if v > 0 else m
+        b = (v + 1) % 3 if v + 1 < h else m
+        t_min, m_min, b_min = ring[t], ring[m], ring[b]
+        t_max, m_max, b_max = ring[3 + t], ring[3 + m], ring[3 + b]
+        n_row = 0
+        for u in range(w):
+            x, y, c = t_min[u], m_min[u], b_min[u]
+            x = x if x < y else y
+            lo[u] = x if x < c else c
+            x, y, c = t_max[u], m_max[u], b_max[u]
+            x = x if x > y else y
+            hi[u] = x if x > c else c
+            n_row += (row[u] > 0.0) & (hi[u] - lo[u] > threshold_m)
+        if n_row == 0:
+            continue
+        for u in range(w):
+            if row[u] > 0.0 and hi[u] - lo[u] > threshold_m:
+                edge_index[n_edge] = v * w + u
+                edge_f[0, n_edge] = lo[u]
+                edge_f[1, n_edge] = hi[u]
+                edge_f[2, n_edge] = z[u]
+                edge_f[3, n_edge] = du[u]
+                n_edge += 1
+    return n_edge, edge_index[:n_edge], edge_f[:, :n_edge]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _edge_pixels(
+    d0: FloatArray,
+    out: NDArray[np.floating],
+    edge_index: NDArray[np.int64],
+    edge_f: FloatArray,
+    mix_u: FloatArray,
+    mix_k: NDArray[np.int64],
+    hole_u: FloatArray,
+    mixed_pixels: bool,
+    mixed_prob: float,
+    edge_holes: bool,
+    edge_hole_prob: float,
+    bias: bool,
+    bias_m: float,
+    bias_per_m: float,
+    noise: bool,
+    sigma_at_2m_m: float,
+    quant: int,
+    quant_step_m: float,
+    q_per_m: float,
+    dropout: bool,
+    dropout_prob: float,
+) -> None:
+    """Redo the edge pixels: mixed pixels, effects 2, 3, 4 and 6, then edge holes.
+
+    Parameters
+    ----------
+    d0 : (N,) float64
+        Clean depth, flattened in raster order, metres.
+    out : (N,) float32 or float64
+        The measured depth of :func:`_image_pass`, flattened; its edge pixels are
+        overwritten.
+    edge_index, edge_f : (E,) int64, (4, E) float64
+        The edge pixels of :func:`_image_pass`.
+    mix_u, mix_k, hole_u : (E,) float64, int64, float64
+        Per edge pixel: the uniform draw that picks a mixed pixel, the integer in
+        [0, 2^52) that gives its weight ``t``, the uniform draw that picks a hole (each
+        may be empty when its effect is off).
+    mixed_pixels, mixed_prob, edge_holes, edge_hole_prob, bias, bias_m, bias_per_m,
+    noise, sigma_at_2m_m, quant, quant_step_m, q_per_m, dropout, dropout_prob : bool,
+    float or int
+        The fields of :class:`SensorParams`, named as in :func:`_image_pass`.
+    """
+    for k in range(edge_index.shape[0]):
+        i = edge_index[k]
+        x = d0[i]
+        if mixed_pixels and mix_u[k] < mixed_prob:
+            # t uniform on a grid of 2^52 points inside the open interval (0, 1)
+            t = (np.float64(mix_k[k]) + 0.5) / 4503599627370496.0
+            x = t * edge_f[0, k] + (1.0 - t) * edge_f[1, k]
+        x = _chain(
+            x, edge_f[2, k], edge_f[3, k], bias, bias_m, bias_per_m, noise,
+            sigma_at_2m_m, quant, quant_step_m, q_per_m, dropout, dropout_prob,
+        )  # fmt: skip
+        if edge_holes and hole_u[k] < edge_hole_prob:
+            x = 0.0
+        out[i] = x
 
 
 def apply_sensor(
@@ -268,52 +542,65 @@ def apply_sensor(
     2.009999990463257
     """
     gen = np.random.default_rng(rng)
-    d0 = np.array(depth_m, dtype=np.float64)
+    d0 = np.asarray(depth_m, dtype=np.float64)
     if d0.shape != camera.shape:
         raise ValueError(f"depth image shape {d0.shape} is not the camera's {camera.shape}")
-    if not np.isfinite(d0).all() or (d0 < 0.0).any():
-        raise ValueError("depth image must be finite and >= 0 (0 = no return)")
+    out = np.empty(d0.shape, dtype=np.float32)
+    _measure(np.ascontiguousarray(d0), params, gen, out)
+    return out
+
+
+def _measure(
+    d0: FloatArray, params: SensorParams, gen: np.random.Generator, out: NDArray[np.floating]
+) -> None:
+    """The body of :func:`apply_sensor`, with the output array given.
+
+    Parameters
+    ----------
+    d0 : (H, W) float64, C-contiguous
+        Clean depth image, metres, 0 = no return.
+    params : SensorParams
+    gen : numpy.random.Generator
+        Source of randomness; left as it was if ``d0`` is invalid.
+    out : (H, W) float32 or float64
+        Output: the measured depth image, metres, 0 = no return (float32 for
+        :func:`apply_sensor`; float64 gives the values before the final rounding, for
+        tests).
+
+    Raises
+    ------
+    ValueError
+        A depth is not finite or < 0.
+    """
+    p = params
+    state = gen.bit_generator.state  # put back if the image turns out to be invalid
     seeds = gen.integers(0, 2**63 - 1, size=4, dtype=np.int64)
     g_mix, g_noise, g_holes, g_drop = (np.random.default_rng(int(s)) for s in seeds)
-
-    valid0 = d0 > 0.0
-    d = d0.copy()
-    if params.mixed_pixels or params.edge_holes:
-        lo, hi = _neighbourhood_range(d0)
-        edge = valid0 & (hi - lo > params.edge_threshold_m)
-    else:
-        edge = np.zeros(d0.shape, dtype=bool)
-
-    n_edge = int(np.count_nonzero(edge))
-    if params.mixed_pixels:
-        # one uniform draw per edge pixel (in raster order) decides, another gives t,
-        # uniform on a grid of 2^52 points inside the open interval (0, 1)
-        pick = g_mix.random(n_edge) < params.mixed_prob
-        t = (g_mix.integers(0, 2**52, size=n_edge, dtype=np.int64) + 0.5) / 2.0**52
-        rows, cols = np.nonzero(edge)
-        rows, cols, t = rows[pick], cols[pick], t[pick]
-        d[rows, cols] = t * lo[rows, cols] + (1.0 - t) * hi[rows, cols]
-    if params.bias:
-        d = np.where(valid0, d + params.bias_m + params.bias_per_m * d, 0.0)
-    if params.noise:
-        sigma = params.noise_sigma_at_2m_m * (d / 2.0) ** 2
-        d = np.where(valid0, d + sigma * g_noise.standard_normal(d.shape), 0.0)
-    d[d <= 0.0] = 0.0
-    if params.quantize:
-        if params.quant_mode == "fixed":
-            step = params.quant_step_m
-            d = np.round(d / step) * step
-        else:
-            q = params.quant_disparity_per_m
-            with np.errstate(divide="ignore"):
-                level = np.round(1.0 / (q * d))  # +inf where d == 0
-            ok = np.isfinite(level) & (level > 0)
-            d = np.where(ok, 1.0 / (q * np.where(ok, level, 1.0)), 0.0)
-    if params.edge_holes:
-        rows, cols = np.nonzero(edge)
-        hole = g_holes.random(n_edge) < params.edge_hole_prob
-        d[rows[hole], cols[hole]] = 0.0
-    if params.dropout:
-        d[g_drop.random(d.shape) < params.dropout_prob] = 0.0
-    d[~valid0] = 0.0
-    return d.astype(np.float32)
+    find_edges = p.mixed_pixels or p.edge_holes
+    quant = 0 if not p.quantize else (1 if p.quant_mode == "fixed" else 2)
+    effects = (
+        p.bias, float(p.bias_m), float(p.bias_per_m),
+        p.noise, float(p.noise_sigma_at_2m_m),
+        quant, float(p.quant_step_m), float(p.quant_disparity_per_m),
+        p.dropout, float(p.dropout_prob),
+    )  # fmt: skip
+    n_edge, edge_index, edge_f = _image_pass(
+        d0, g_noise, g_drop, out, find_edges, float(p.edge_threshold_m), *effects
+    )
+    if n_edge < 0:
+        gen.bit_generator.state = state  # as if nothing had been drawn
+        raise ValueError("depth image must be finite and >= 0 (0 = no return)")
+    if find_edges:
+        no_f = np.empty(0)
+        mix_u, mix_k, hole_u = no_f, np.empty(0, dtype=np.int64), no_f
+        if p.mixed_pixels:
+            # one uniform draw per edge pixel (in raster order) decides, another gives t
+            mix_u = g_mix.random(n_edge)
+            mix_k = g_mix.integers(0, 2**52, size=n_edge, dtype=np.int64)
+        if p.edge_holes:
+            hole_u = g_holes.random(n_edge)
+        _edge_pixels(
+            d0.reshape(-1), out.reshape(-1), edge_index, edge_f,
+            mix_u, mix_k, hole_u, p.mixed_pixels, float(p.mixed_prob),
+            p.edge_holes, float(p.edge_hole_prob), *effects,
+        )  # fmt: skip

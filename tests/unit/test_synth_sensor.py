@@ -1,16 +1,28 @@
-"""Sensor effects: mixed pixels at edges only, noise law, bias, dropouts, quantisation."""
+"""Sensor effects: mixed pixels at edges only, noise law, bias, dropouts, quantisation;
+the compiled implementation against a plain numpy formulation, bit for bit."""
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
+import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
-from posetrack.camera import CAMERA_PROFILES, camera_profile
+from posetrack.camera import CAMERA_PROFILES, Camera, camera_profile
 from posetrack.errors import ConfigError
 from posetrack.raster import rasterize, zbuffer_to_depth
-from posetrack.synth.sensor import SENSOR_PROFILES, SensorParams, apply_sensor, sensor_profile
+from posetrack.synth import sensor
+from posetrack.synth.sensor import (
+    _SWITCHES,
+    SENSOR_PROFILES,
+    SensorParams,
+    apply_sensor,
+    sensor_profile,
+)
 
 SR4000 = camera_profile("sr4000")
 KINECT = camera_profile("kinect1")
@@ -160,6 +172,19 @@ def test_disparity_quantisation_step_grows_with_depth_squared() -> None:
     assert np.all(np.abs(out - clean) <= 0.5 * q * np.maximum(out, clean) ** 2 + 1e-6)
 
 
+def test_quantisation_rounds_halves_to_even() -> None:
+    # as numpy.round: 1.5 and 2.5 steps both give 2 steps, 3.5 and 4.5 give 4
+    cam = Camera(4, 1, 4.0, 1.0, 1.5, 0.0, 30.0, "z")
+    clean = np.array([[0.375, 0.625, 0.875, 1.125]])
+    params = dataclasses.replace(CLEAN.only("quantize"), quant_step_m=0.25)
+    out = apply_sensor(clean, cam, params, 0)
+    np.testing.assert_array_equal(out, np.array([[0.5, 0.5, 1.0, 1.0]], dtype=np.float32))
+    # disparity: at 4 m, 1 / (q·d) = 0.5 levels for q = 0.5 /m rounds to level 0: no return
+    params = dataclasses.replace(params, quant_mode="disparity", quant_disparity_per_m=0.5)
+    out = apply_sensor(np.array([[4.0, 4.0, 0.8, 2.0]]), cam, params, 0)
+    np.testing.assert_array_equal(out, np.array([[0.0, 0.0, 1.0, 2.0]], dtype=np.float32))
+
+
 def test_edge_holes_only_at_edges() -> None:
     clean = _square_before_wall("kinect1")
     params = dataclasses.replace(CLEAN.only("edge_holes"), edge_hole_prob=1.0)
@@ -248,3 +273,193 @@ def test_bad_input_raises() -> None:
         apply_sensor(bad, SR4000, CLEAN, 0)
     with pytest.raises(ConfigError, match="unknown"):
         CLEAN.only("glare")
+
+
+# --- the compiled implementation against the plain numpy formulation -------------------
+
+
+def _reference_apply_sensor(
+    depth_m: np.ndarray, params: SensorParams, rng: np.random.Generator | int
+) -> np.ndarray:
+    """The effects in whole-array numpy, as the module docstring states them."""
+    gen = np.random.default_rng(rng)
+    d0 = np.array(depth_m, dtype=np.float64)
+    seeds = gen.integers(0, 2**63 - 1, size=4, dtype=np.int64)
+    g_mix, g_noise, g_holes, g_drop = (np.random.default_rng(int(s)) for s in seeds)
+    valid0 = d0 > 0.0
+    d = d0.copy()
+    lo, hi = _local(d0, "min"), _local(d0, "max")
+    edge = valid0 & (hi - lo > params.edge_threshold_m)
+    rows, cols = np.nonzero(edge)
+    n_edge = rows.size
+    if params.mixed_pixels:
+        pick = g_mix.random(n_edge) < params.mixed_prob
+        t = (g_mix.integers(0, 2**52, size=n_edge, dtype=np.int64) + 0.5) / 2.0**52
+        r, c, t = rows[pick], cols[pick], t[pick]
+        d[r, c] = t * lo[r, c] + (1.0 - t) * hi[r, c]
+    if params.bias:
+        d = np.where(valid0, d + params.bias_m + params.bias_per_m * d, 0.0)
+    if params.noise:
+        sigma = params.noise_sigma_at_2m_m * (d / 2.0) ** 2
+        d = np.where(valid0, d + sigma * g_noise.standard_normal(d.shape), 0.0)
+    d[d <= 0.0] = 0.0
+    if params.quantize:
+        if params.quant_mode == "fixed":
+            d = np.round(d / params.quant_step_m) * params.quant_step_m
+        else:
+            q = params.quant_disparity_per_m
+            with np.errstate(divide="ignore", over="ignore"):
+                level = np.round(1.0 / (q * d))
+            ok = np.isfinite(level) & (level > 0)
+            d = np.where(ok, 1.0 / (q * np.where(ok, level, 1.0)), 0.0)
+    if params.edge_holes:
+        hole = g_holes.random(n_edge) < params.edge_hole_prob
+        d[rows[hole], cols[hole]] = 0.0
+    if params.dropout:
+        d[g_drop.random(d.shape) < params.dropout_prob] = 0.0
+    d[~valid0] = 0.0
+    return d  # apply_sensor returns d.astype(np.float32)
+
+
+def _assert_same_as_reference(
+    depth: np.ndarray, cam: Camera, params: SensorParams, seed: int
+) -> None:
+    """Same bits as the reference, and the caller's generator left in the same state.
+
+    Also before the final rounding to float32, which would hide most differences in
+    the last bit of a float64 operation.
+    """
+    g_ref, g_new = np.random.default_rng(seed), np.random.default_rng(seed)
+    ref = _reference_apply_sensor(depth, params, g_ref)
+    out = apply_sensor(depth, cam, params, g_new)
+    assert out.dtype == np.float32 and out.shape == ref.shape
+    assert out.tobytes() == ref.astype(np.float32).tobytes()
+    assert g_new.bit_generator.state == g_ref.bit_generator.state
+    out64 = np.empty(ref.shape)
+    sensor._measure(
+        np.ascontiguousarray(depth, dtype=np.float64), params, np.random.default_rng(seed), out64
+    )
+    assert out64.tobytes() == ref.tobytes()
+
+
+def _variants(name: str) -> list[SensorParams]:
+    """A profile's defaults, each effect alone, all of them, the other quantisation."""
+    base = sensor_profile(name)
+    out = [base, base.only(*_SWITCHES)]
+    out += [base.only(s) for s in _SWITCHES]
+    other = "disparity" if base.quant_mode == "fixed" else "fixed"
+    out.append(dataclasses.replace(base.only(*_SWITCHES), quant_mode=other))
+    out.append(
+        dataclasses.replace(
+            base.only(*_SWITCHES), mixed_prob=1.0, edge_hole_prob=1.0, dropout_prob=0.3
+        )
+    )
+    return out
+
+
+def _scene_with_gaps(camera_name: str) -> np.ndarray:
+    """The square before the wall with no-return rows, columns and scattered pixels."""
+    clean = _square_before_wall(camera_name)
+    rng = np.random.default_rng(17)
+    clean[rng.random(clean.shape) < 0.02] = 0.0
+    clean[:3] = 0.0
+    clean[:, -2:] = -0.0  # a negative zero is a valid "no return"
+    return clean
+
+
+@pytest.mark.parametrize("name", sorted(CAMERA_PROFILES))
+def test_apply_sensor_equals_the_numpy_formulation_bit_for_bit(name: str) -> None:
+    # the SR4000 camera (small images, quick reference) with every profile's effects
+    clean = _scene_with_gaps("sr4000")
+    for k, params in enumerate(_variants(name)):
+        _assert_same_as_reference(clean, SR4000, params, seed=k)
+    _assert_same_as_reference(clean.astype(np.float32), SR4000, sensor_profile(name), seed=99)
+
+
+def test_apply_sensor_equals_the_numpy_formulation_at_kinect_resolution() -> None:
+    clean = _scene_with_gaps("kinect1")
+    for k, name in enumerate(sorted(SENSOR_PROFILES)):
+        _assert_same_as_reference(clean, KINECT, sensor_profile(name), seed=k)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    h=st.integers(1, 9),
+    w=st.integers(1, 9),
+    seed=st.integers(0, 2**31 - 1),
+    switches=st.tuples(*(st.booleans() for _ in _SWITCHES)),
+    disparity=st.booleans(),
+    zero_share=st.floats(0.0, 1.0),
+)
+def test_apply_sensor_equals_the_numpy_formulation_on_small_images(
+    h: int,
+    w: int,
+    seed: int,
+    switches: tuple[bool, ...],
+    disparity: bool,
+    zero_share: float,
+) -> None:
+    rng = np.random.default_rng(seed)
+    depth = rng.choice([0.5, 1.0, 1.03, 2.0, 3.5], size=(h, w)) + rng.normal(0, 0.01, (h, w))
+    depth[rng.random((h, w)) < zero_share] = 0.0
+    cam = Camera(w, h, float(w), float(h), (w - 1) / 2, (h - 1) / 2, 30.0, "z")
+    params = dataclasses.replace(
+        SensorParams(
+            **dict(zip(_SWITCHES, switches, strict=True)),  # type: ignore[arg-type]
+        ),
+        quant_mode="disparity" if disparity else "fixed",
+        quant_disparity_per_m=0.05,  # coarse, so that levels round to 0 at depth
+        quant_step_m=0.02,
+        noise_sigma_at_2m_m=0.3,  # strong, so that some values are pushed below 0
+        bias_m=-0.4,
+        bias_per_m=0.01,
+        mixed_prob=0.6,
+        edge_hole_prob=0.4,
+        dropout_prob=0.2,
+    )
+    _assert_same_as_reference(depth, cam, params, seed)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -1e-9])
+def test_an_invalid_depth_in_any_row_raises_and_draws_nothing(bad: float) -> None:
+    depth = _square_before_wall()
+    depth[100, 50] = bad
+    gen = np.random.default_rng(5)
+    before = gen.bit_generator.state
+    with pytest.raises(ValueError, match="finite and >= 0"):
+        apply_sensor(depth, SR4000, sensor_profile("sr4000"), gen)
+    assert gen.bit_generator.state == before
+
+
+@numba.njit
+def _draw_one_at_a_time(
+    g_normal: np.random.Generator, g_uniform: np.random.Generator, n: int
+) -> tuple[np.ndarray, np.ndarray]:
+    normal = np.empty(n)
+    uniform = np.empty(n)
+    for i in range(n):
+        normal[i] = g_normal.standard_normal()
+        uniform[i] = g_uniform.random()
+    return normal, uniform
+
+
+@pytest.mark.parametrize("seed", [0, 8, 2**40 + 3])
+def test_compiled_draws_one_at_a_time_are_numpys_draws(seed: int) -> None:
+    # the image pass draws the noise and dropout values in numba, one pixel at a time;
+    # 10^6 normals include thousands of the ziggurat's rare branches (wedges and tail)
+    n = 1_000_000
+    g_normal, g_uniform = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    normal, uniform = _draw_one_at_a_time(g_normal, g_uniform, n)
+    r_normal, r_uniform = np.random.default_rng(seed), np.random.default_rng(seed + 1)
+    assert normal.tobytes() == r_normal.standard_normal(n).tobytes()
+    assert uniform.tobytes() == r_uniform.random(n).tobytes()
+    assert g_normal.bit_generator.state == r_normal.bit_generator.state
+    assert g_uniform.bit_generator.state == r_uniform.bit_generator.state
+
+
+def test_all_switch_combinations_equal_the_numpy_formulation() -> None:
+    clean = _scene_with_gaps("sr4000")
+    base = dataclasses.replace(SensorParams(), edge_holes=True, dropout_prob=0.05)
+    for k, on in enumerate(itertools.product([False, True], repeat=len(_SWITCHES))):
+        params = dataclasses.replace(base, **dict(zip(_SWITCHES, on, strict=True)))  # type: ignore[arg-type]
+        _assert_same_as_reference(clean, SR4000, params, seed=k)
