@@ -26,9 +26,7 @@ from posetrack.errors import SequenceError
 from posetrack.io.atomic import output_folder
 from posetrack.io.result import ResultError
 from posetrack.io.sequence import SequenceReader
-from posetrack.progress import Progress
 from posetrack.runs import TrackSummary, cached_database, result_name, track_to_file
-from posetrack.tracking.tracker import TrackerParams
 
 
 @click.command("track")
@@ -87,9 +85,12 @@ def track(
     if not files:
         raise click.UsageError("no sequence files (*.h5) found")
     taken: dict[str, Path] = {}
+    cost: dict[str, float] = {}  # frames × pixels: the longest start first on a cluster
     for f in files:
         with SequenceReader(f) as reader:
             name = reader.sequence.name
+            cam = reader.sequence.camera
+            cost[name] = float(reader.n_frames * cam.width * cam.height)
         if name in taken:
             raise SequenceError(
                 f, f"sequence name '{name}' is taken already by {taken[name]} in this run "
@@ -107,28 +108,17 @@ def track(
         tasks = []
         for name, f in taken.items():
             out = out_dir / result_name(name, params.loop.mode, params.loop.resolution)
-            # on a cluster, a task run again after a lost worker replaces its own file
-            args = (f, db_path, params, out, command_line(), conf, overwrite or batch.distributed)
-            tasks.append(Task(name, track_task, args if batch.distributed else (*args, bar)))
+            kwargs: dict[str, Any] = {
+                "command": command_line(),
+                "config": conf,
+                # on a cluster, a task run again after a lost worker replaces its own file
+                "overwrite": overwrite or batch.distributed,
+            }
+            if not batch.distributed:
+                kwargs["progress"] = bar  # per frame, in this process
+            tasks.append(Task(name, track_to_file, (f, db_path, params, out), kwargs, cost[name]))
         done = run_tasks(tasks, batch, progress=bar, on_done=_said)
     raise_failures(done)
-
-
-def track_task(
-    sequence: Path,
-    db_path: Path,
-    params: TrackerParams,
-    out: Path,
-    command: str,
-    config: dict[str, Any],
-    overwrite: bool,
-    progress: Progress | None = None,
-) -> TrackSummary:
-    """One sequence of ``posetrack track`` (:func:`posetrack.runs.track_to_file`)."""
-    return track_to_file(
-        sequence, db_path, params, out, command=command, config=config, overwrite=overwrite,
-        progress=progress,
-    )  # fmt: skip
 
 
 def _said(_: int, done: TrackSummary | TaskFailure) -> None:

@@ -32,8 +32,8 @@ import signal
 import threading
 import time
 import uuid
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
 from typing import Any, Generic, TypeVar
 
 from posetrack.errors import ConfigError, TasksFailed
@@ -102,11 +102,18 @@ class Task(Generic[T]):
         A module-level function (it is pickled by reference to the workers).
     args : tuple
         Its arguments (pickled by value: paths, parameter dataclasses, strings).
+    kwargs : dict
+        Its keyword arguments (likewise).
+    cost : float
+        A guess of the task's work (e.g. frames × pixels): on a cluster the costliest
+        tasks start first, so that a long one does not run alone at the end.
     """
 
     name: str
     fn: Callable[..., T]
     args: tuple[Any, ...] = ()
+    kwargs: Mapping[str, Any] = field(default_factory=dict)
+    cost: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -162,7 +169,7 @@ def run_tasks(
     if not prm.distributed or not tasks:
         out: list[T | TaskFailure] = []
         for i, task in enumerate(tasks):
-            value = task.fn(*task.args)
+            value = task.fn(*task.args, **task.kwargs)
             out.append(value)
             if on_done is not None:
                 on_done(i, value)
@@ -193,7 +200,15 @@ def _run_on_dask(
             "parallel runs need Dask distributed: pip install 'posetrack[cluster]'"
         ) from exc
     results: dict[int, T | TaskFailure] = {}
-    settings = {"distributed.scheduler.allowed-failures": prm.retries + 1}
+    settings = {
+        "distributed.scheduler.allowed-failures": prm.retries + 1,
+        # the worker's sampling profiler takes the GIL every 10 ms
+        "distributed.worker.profile.enabled": False,
+        # Dask's default MALLOC_TRIM_THRESHOLD_ = 64 KiB fixes glibc's threshold, so that
+        # every mid-size array is mapped and unmapped anew (page faults): the tracker
+        # ran 1.7-2x slower per frame on such workers than in one process
+        "distributed.nanny.pre-spawn-environ": _worker_env(),
+    }
     with dask.config.set(settings):
         if prm.scheduler is not None:
             try:
@@ -211,7 +226,6 @@ def _run_on_dask(
                     processes=True,
                     dashboard_address=None,
                     silence_logs=logging.CRITICAL,
-                    env=_worker_env(),
                 )
             client = Client(cluster)
         # the local workers' processes, to be killed at once after Ctrl-C
@@ -220,10 +234,12 @@ def _run_on_dask(
         stopped = False
         try:
             run = uuid.uuid4().hex[:8]
-            for i, t in enumerate(tasks):
+            order = sorted(range(len(tasks)), key=lambda k: -tasks[k].cost)  # stable
+            for rank, i in enumerate(order):
+                t = tasks[i]
                 fut = client.submit(
-                    t.fn, *t.args, key=f"posetrack-{run}-{i}-{t.name}", retries=prm.retries,
-                    pure=False,
+                    t.fn, *t.args, **t.kwargs, key=f"posetrack-{run}-{i}-{t.name}",
+                    retries=prm.retries, pure=False, priority=len(tasks) - rank,
                 )  # fmt: skip
                 futures[fut] = i
             report(progress, TASKS_STAGE, 0, len(tasks))
@@ -305,7 +321,8 @@ def _workers_ignore_ctrl_c() -> Iterator[None]:
 
 
 def _worker_env() -> dict[str, str]:
-    """Environment of local workers: one thread each for numpy's and numba's pools."""
+    """Environment of the workers a nanny starts (Dask's ``pre-spawn-environ``): one
+    thread for numpy's and numba's pools, and glibc's own malloc trimming."""
     env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
     env["NUMBA_NUM_THREADS"] = "1"
     for key in ("POSETRACK_DATA", "NUMBA_CACHE_DIR"):

@@ -43,7 +43,7 @@ from posetrack.errors import ConfigError
 from posetrack.evaluation.metrics import FeatureAccuracy, MarkerError, TrackedFrames, VoteShare
 from posetrack.io.atomic import atomic_path, output_folder, write_text_atomic
 from posetrack.io.result import read_result
-from posetrack.io.sequence import read_sequence
+from posetrack.io.sequence import SequenceReader, read_sequence
 from posetrack.params import params_from_mapping
 from posetrack.progress import Progress
 from posetrack.provenance import file_sha256, to_json
@@ -207,16 +207,21 @@ def sweep_pair(
     point: dict[str, Any],
     run_dir: Path,
     command: str | None,
+    progress: Progress | None = None,
 ) -> dict[str, Any]:
     """Track one sequence under one configuration, score it and write both (a task).
 
-    Returns the row: the point's values, ``config``, ``sequence`` and the scores.
+    Returns the row: the point's values, ``config``, ``sequence`` and the scores
+    (``progress``: per frame, stage ``"tracking <name>"``).
     """
     key = f"{config_hash(params)}-{sequence_sha256[:16]}"
     out = run_dir / f"{key}.h5"
     conf = {"tracker": params.as_record()}
     # overwrite: a task run again after a lost worker replaces its own file
-    track_to_file(sequence, db_path, params, out, command=command, config=conf, overwrite=True)
+    track_to_file(
+        sequence, db_path, params, out, command=command, config=conf, overwrite=True,
+        progress=progress,
+    )  # fmt: skip
     row = {**point, "config": config_hash(params), **_scores(sequence, out)}
     write_text_atomic(
         run_dir / f"{key}.json", to_json({"version": _ROW_VERSION, "row": row}) + "\n"
@@ -248,6 +253,13 @@ def _scores(sequence: Path, result_path: Path) -> dict[str, Any]:
         "feature_correct": fa.n_correct,
         "feature_frames": fa.n_frames,
     }
+
+
+def _frames_x_pixels(path: Path) -> float:
+    """A sequence's frames × pixels, the cost guess of its tasks."""
+    with SequenceReader(path) as reader:
+        cam = reader.sequence.camera
+        return float(reader.n_frames * cam.width * cam.height)
 
 
 def _read_row(path: Path) -> dict[str, Any] | None:
@@ -311,6 +323,7 @@ def run_sweep(
         run_dir = out / "runs"
         run_dir.mkdir(exist_ok=True)
         shas = {p: file_sha256(p) for p in sequences}
+        cost = {p: _frames_x_pixels(p) for p in sequences}
         rows: list[dict[str, Any] | None] = []
         tasks: list[Task[dict[str, Any]]] = []
         slots: list[int] = []
@@ -323,7 +336,8 @@ def run_sweep(
                 if row is None:
                     slots.append(len(rows) - 1)
                     args = (p, shas[p], db_path, params, point, run_dir, command)
-                    tasks.append(Task(f"{p.stem} {key[:16]}", sweep_pair, args))
+                    kwargs = {} if prm.distributed else {"progress": progress}
+                    tasks.append(Task(f"{p.stem} {key[:16]}", sweep_pair, args, kwargs, cost[p]))
         skipped = len(rows) - len(tasks)
         done = run_tasks(tasks, prm, progress=progress)
         failures = [d for d in done if isinstance(d, TaskFailure)]
@@ -357,6 +371,7 @@ def pooled(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "point": {k: v for k, v in rs[0].items() if "." in k},
             }
         )
+
     def rank(c: dict[str, Any]) -> float:
         e = c["mean_error_mm"]
         return float("inf") if e is None else float(e)

@@ -268,7 +268,9 @@ def render_jobs(
         tasks = []
         for job in jobs:
             args = (job, out, scene, sensor_overrides, command)
-            tasks.append(Task(job.name, render_job, args if prm.distributed else (*args, progress)))
+            # frame by frame in this process; on a cluster run_tasks counts the tasks
+            kwargs = {} if prm.distributed else {"progress": progress}
+            tasks.append(Task(job.name, render_job, args, kwargs))
 
         def written(_: int, done: tuple[Path, dict[str, Any]] | TaskFailure) -> None:
             if on_written is not None and not isinstance(done, TaskFailure):
