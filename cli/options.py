@@ -52,6 +52,7 @@ __all__ = [
     "config_field_option",
     "config_option",
     "config_with_flags",
+    "db_option",
     "field_default",
     "flags_given",
     "keyword_default",
@@ -279,6 +280,17 @@ def out_option(kind: Literal["file", "folder", "any"], help: str) -> Callable[[F
     else:
         name, typ = "out", click.Path(path_type=Path)
     return click.option("--out", name, required=True, type=typ, help=help)
+
+
+def db_option(f: F) -> F:
+    """``--db FILE``, required: the pose database a command tracks with (``db_path``)."""
+    return click.option(
+        "--db",
+        "db_path",
+        required=True,
+        type=click.Path(exists=True, dir_okay=False, path_type=Path),
+        help="The pose database (posetrack build-db).",
+    )(f)
 
 
 def quiet_option(f: F) -> F:

@@ -11,6 +11,7 @@ from posetrack_cli.options import (
     batch_params,
     command_line,
     config_option,
+    db_option,
     out_option,
     quiet_option,
 )
@@ -18,22 +19,14 @@ from posetrack_cli.progress import ClickProgress
 
 from posetrack.batch import raise_failures
 from posetrack.config import Config
-from posetrack.errors import SequenceError
-from posetrack.io.sequence import SequenceReader
-from posetrack.runs import cached_database
+from posetrack.runs import cached_database, sequence_inputs
 from posetrack.sweep import read_grid, run_sweep
 
 
 @click.command("sweep")
 @click.argument("grid_path", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 @click.argument("sequences", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@click.option(
-    "--db",
-    "db_path",
-    required=True,
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="The pose database (posetrack build-db).",
-)
+@db_option
 @out_option("folder", help="Sweep folder: sweep.csv, sweep.md, sweep_<axis>.png, runs/.")
 @click.option(
     "--sample",
@@ -66,18 +59,9 @@ def sweep(
     """
     base = config.tracker_params
     grid = read_grid(grid_path, base)
-    files: list[Path] = []
-    for s in sequences:
-        files.extend(sorted(s.glob("*.h5")) if s.is_dir() else [s])
+    files = [seq.path for seq in sequence_inputs(sequences)]
     if not files:
         raise click.UsageError("no sequence files (*.h5) found")
-    names: dict[str, Path] = {}
-    for f in files:
-        with SequenceReader(f) as reader:
-            name = reader.sequence.name
-        if name in names:
-            raise SequenceError(f, f"sequence name '{name}' is taken already by {names[name]}")
-        names[name] = f
     cached_database(db_path)  # a bad database fails here, before any work
     interrupt.expect_outputs(1, "sweeps", out_dir)
     with ClickProgress(enabled=not quiet) as bar:

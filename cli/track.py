@@ -14,6 +14,7 @@ from posetrack_cli.options import (
     config_field_option,
     config_option,
     config_with_flags,
+    db_option,
     out_option,
     quiet_option,
     resolution_option,
@@ -22,22 +23,20 @@ from posetrack_cli.progress import ClickProgress
 
 from posetrack.batch import Task, TaskFailure, raise_failures, run_tasks
 from posetrack.config import Config
-from posetrack.errors import SequenceError
 from posetrack.io.atomic import output_folder
 from posetrack.io.result import ResultError
-from posetrack.io.sequence import SequenceReader
-from posetrack.runs import TrackSummary, cached_database, result_name, track_to_file
+from posetrack.runs import (
+    TrackSummary,
+    cached_database,
+    result_name,
+    sequence_inputs,
+    track_to_file,
+)
 
 
 @click.command("track")
 @click.argument("sequences", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@click.option(
-    "--db",
-    "db_path",
-    required=True,
-    type=click.Path(exists=True, dir_okay=False, path_type=Path),
-    help="The pose database (posetrack build-db).",
-)
+@db_option
 @out_option("folder", help="Folder for the result files (<sequence>.<mode>[.half].h5).")
 @config_field_option(
     "tracker.mode",
@@ -76,38 +75,21 @@ def track(
     its retries is named on standard error (exit 3) while the others are written.
     """
     params = config_with_flags(config).tracker_params  # --mode, --resolution over the file
-    files: list[Path] = []
-    for s in sequences:
-        if s.is_dir():
-            files.extend(sorted(p for p in s.glob("*.h5")))
-        else:
-            files.append(s)
-    if not files:
+    inputs = sequence_inputs(sequences)
+    if not inputs:
         raise click.UsageError("no sequence files (*.h5) found")
-    taken: dict[str, Path] = {}
-    cost: dict[str, float] = {}  # frames × pixels: the longest start first on a cluster
-    for f in files:
-        with SequenceReader(f) as reader:
-            name = reader.sequence.name
-            cam = reader.sequence.camera
-            cost[name] = float(reader.n_frames * cam.width * cam.height)
-        if name in taken:
-            raise SequenceError(
-                f, f"sequence name '{name}' is taken already by {taken[name]} in this run "
-                "(their results would overwrite each other)"
-            )  # fmt: skip
-        taken[name] = f
-        out = out_dir / result_name(name, params.loop.mode, params.loop.resolution)
+    for seq in inputs:
+        out = out_dir / result_name(seq.name, params.loop.mode, params.loop.resolution)
         if out.exists() and not overwrite:
             raise ResultError(out, "exists already; use --overwrite to replace it")
     cached_database(db_path)  # a bad database fails here, before any work
     conf = {"tracker": params.as_record()}
     batch = batch_params(jobs, scheduler)
-    interrupt.expect_outputs(len(files), "results", out_dir)
+    interrupt.expect_outputs(len(inputs), "results", out_dir)
     with output_folder(out_dir), ClickProgress(enabled=not quiet) as bar:
         tasks = []
-        for name, f in taken.items():
-            out = out_dir / result_name(name, params.loop.mode, params.loop.resolution)
+        for seq in inputs:
+            out = out_dir / result_name(seq.name, params.loop.mode, params.loop.resolution)
             kwargs: dict[str, Any] = {
                 "command": command_line(),
                 "config": conf,
@@ -116,7 +98,8 @@ def track(
             }
             if not batch.distributed:
                 kwargs["progress"] = bar  # per frame, in this process
-            tasks.append(Task(name, track_to_file, (f, db_path, params, out), kwargs, cost[name]))
+            args = (seq.path, db_path, params, out)
+            tasks.append(Task(seq.name, track_to_file, args, kwargs, seq.cost))
         done = run_tasks(tasks, batch, progress=bar, on_done=_said)
     raise_failures(done)
 

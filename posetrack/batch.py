@@ -321,11 +321,8 @@ def _workers_ignore_ctrl_c() -> Iterator[None]:
 
 
 def _worker_env() -> dict[str, str]:
-    """Environment of the workers a nanny starts (Dask's ``pre-spawn-environ``): one
-    thread for numpy's and numba's pools, and glibc's own malloc trimming."""
-    env = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")}
-    env["NUMBA_NUM_THREADS"] = "1"
-    for key in ("POSETRACK_DATA", "NUMBA_CACHE_DIR"):
-        if key in os.environ:
-            env[key] = os.environ[key]
-    return env
+    """Environment of the workers a nanny starts (Dask's ``pre-spawn-environ``, on top of
+    this process' own, which they inherit): one thread for numpy's and numba's pools,
+    and glibc's own malloc trimming (no ``MALLOC_TRIM_THRESHOLD_``)."""
+    names = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS")
+    return dict.fromkeys(names, "1")

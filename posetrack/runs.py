@@ -8,21 +8,27 @@ file atomically and returns a small summary for the command to print.
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from posetrack.database.store import PoseDatabase, read_database
+from posetrack.errors import SequenceError
 from posetrack.evaluation.metrics import no_person_frames
 from posetrack.io.result import TrackResult, write_result
+from posetrack.io.sequence import SequenceReader
 from posetrack.progress import Progress
 from posetrack.provenance import make_provenance
 from posetrack.tracking.tracker import TrackerParams, track_sequence
 
 __all__ = [
+    "SequenceInput",
     "TrackSummary",
     "cached_database",
     "result_name",
+    "sequence_cost",
+    "sequence_inputs",
     "track_to_file",
     "untracked_warning",
 ]
@@ -46,6 +52,63 @@ def cached_database(path: str | Path) -> PoseDatabase:
         _DB_CACHE.clear()
         _DB_CACHE[key] = db
     return db
+
+
+@dataclass(frozen=True)
+class SequenceInput:
+    """One sequence file of a batch: its name, path and a guess of its cost.
+
+    Attributes
+    ----------
+    name : str
+        The sequence's name (its result files are named after it).
+    path : Path
+    cost : float
+        Frames × pixels (:attr:`posetrack.batch.Task.cost`).
+    """
+
+    name: str
+    path: Path
+    cost: float
+
+
+def _cost(reader: SequenceReader) -> float:
+    cam = reader.sequence.camera
+    return float(reader.n_frames * cam.width * cam.height)
+
+
+def sequence_cost(path: Path) -> float:
+    """Frames × pixels of a sequence file, the cost guess of its tasks."""
+    with SequenceReader(path) as reader:
+        return _cost(reader)
+
+
+def sequence_inputs(paths: Sequence[Path]) -> list[SequenceInput]:
+    """The sequence files given (files, or folders of ``*.h5``), in order, with names.
+
+    Raises
+    ------
+    SequenceError
+        An unreadable sequence, or two with one name (their results would overwrite
+        each other).
+    """
+    files: list[Path] = []
+    for p in map(Path, paths):
+        files.extend(sorted(p.glob("*.h5")) if p.is_dir() else [p])
+    taken: dict[str, Path] = {}
+    out = []
+    for f in files:
+        with SequenceReader(f) as reader:
+            name = reader.sequence.name
+            cost = _cost(reader)
+        if name in taken:
+            raise SequenceError(
+                f, f"sequence name '{name}' is taken already by {taken[name]} in this run "
+                "(their results would overwrite each other)"
+            )  # fmt: skip
+        taken[name] = f
+        out.append(SequenceInput(name, f, cost))
+    return out
 
 
 def result_name(sequence_name: str, mode: str, resolution: str) -> str:

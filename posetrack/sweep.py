@@ -43,11 +43,11 @@ from posetrack.errors import ConfigError
 from posetrack.evaluation.metrics import FeatureAccuracy, MarkerError, TrackedFrames, VoteShare
 from posetrack.io.atomic import atomic_path, output_folder, write_text_atomic
 from posetrack.io.result import read_result
-from posetrack.io.sequence import SequenceReader, read_sequence
+from posetrack.io.sequence import read_sequence
 from posetrack.params import params_from_mapping
 from posetrack.progress import Progress
 from posetrack.provenance import file_sha256, to_json
-from posetrack.runs import track_to_file
+from posetrack.runs import sequence_cost, track_to_file
 from posetrack.tracking.tracker import TrackerParams
 
 __all__ = [
@@ -214,7 +214,8 @@ def sweep_pair(
     Returns the row: the point's values, ``config``, ``sequence`` and the scores
     (``progress``: per frame, stage ``"tracking <name>"``).
     """
-    key = f"{config_hash(params)}-{sequence_sha256[:16]}"
+    cfg = config_hash(params)
+    key = f"{cfg}-{sequence_sha256[:16]}"
     out = run_dir / f"{key}.h5"
     conf = {"tracker": params.as_record()}
     # overwrite: a task run again after a lost worker replaces its own file
@@ -222,7 +223,7 @@ def sweep_pair(
         sequence, db_path, params, out, command=command, config=conf, overwrite=True,
         progress=progress,
     )  # fmt: skip
-    row = {**point, "config": config_hash(params), **_scores(sequence, out)}
+    row = {**point, "config": cfg, **_scores(sequence, out)}
     write_text_atomic(
         run_dir / f"{key}.json", to_json({"version": _ROW_VERSION, "row": row}) + "\n"
     )
@@ -253,13 +254,6 @@ def _scores(sequence: Path, result_path: Path) -> dict[str, Any]:
         "feature_correct": fa.n_correct,
         "feature_frames": fa.n_frames,
     }
-
-
-def _frames_x_pixels(path: Path) -> float:
-    """A sequence's frames × pixels, the cost guess of its tasks."""
-    with SequenceReader(path) as reader:
-        cam = reader.sequence.camera
-        return float(reader.n_frames * cam.width * cam.height)
 
 
 def _read_row(path: Path) -> dict[str, Any] | None:
@@ -323,7 +317,7 @@ def run_sweep(
         run_dir = out / "runs"
         run_dir.mkdir(exist_ok=True)
         shas = {p: file_sha256(p) for p in sequences}
-        cost = {p: _frames_x_pixels(p) for p in sequences}
+        cost = {p: sequence_cost(p) for p in sequences}
         rows: list[dict[str, Any] | None] = []
         tasks: list[Task[dict[str, Any]]] = []
         slots: list[int] = []

@@ -181,8 +181,9 @@ def scheduler(tmp_path: Path) -> Iterator[tuple[str, list[subprocess.Popen[bytes
                 stderr=subprocess.STDOUT,
             )
         )
-        deadline = time.monotonic() + 60
-        while not info.exists() and time.monotonic() < deadline:
+        for _ in range(600):  # a hang guard: up to 600 looks, 0.1 s apart
+            if info.exists():
+                break
             time.sleep(0.1)
         assert info.exists(), "the scheduler did not start"
         address = json.loads(info.read_text())["address"]
@@ -255,8 +256,9 @@ def test_a_worker_killed_mid_task_loses_nothing(
     killed = None
     try:
         with Client(address, timeout="30s") as client:
-            deadline = time.monotonic() + 120
-            while killed is None and run.poll() is None and time.monotonic() < deadline:
+            for _ in range(2400):  # a hang guard: up to 2,400 looks, 0.05 s apart
+                if killed is not None or run.poll() is not None:
+                    break
                 busy = [w for w, keys in client.processing().items() if keys]
                 if busy:
                     pid = client.run(os.getpid, workers=busy[:1])[busy[0]]
@@ -305,8 +307,7 @@ def test_ctrl_c_stops_a_local_cluster_run_and_its_workers(
     try:
         assert proc.stderr is not None
         seen = b""
-        deadline = time.monotonic() + 120
-        while b"tasks" not in seen and time.monotonic() < deadline:  # the bar has started
+        while b"tasks" not in seen:  # the bar has started (os.read returns at the end)
             chunk = os.read(proc.stderr.fileno(), 256)
             assert chunk, f"the command ended first: {seen.decode()}"
             seen += chunk
@@ -325,7 +326,8 @@ def test_ctrl_c_stops_a_local_cluster_run_and_its_workers(
     assert last == (f"interrupted; {len(written)} of 2 results written to {out}" if written
                     else "interrupted; nothing written")  # fmt: skip
     assert not [p for p in (out.iterdir() if out.exists() else []) if p.name.startswith(".")]
-    deadline = time.monotonic() + 10
-    while _group_alive(proc.pid) and time.monotonic() < deadline:
+    for _ in range(100):  # the workers go within a few looks, 0.1 s apart
+        if not _group_alive(proc.pid):
+            break
         time.sleep(0.1)
     assert _group_alive(proc.pid) == []  # no worker left behind
