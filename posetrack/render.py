@@ -4,9 +4,11 @@ Each frame is one figure of two panels:
 
 * left, the depth image of the sequence with the estimated skeleton (the result's 20
   joints projected with the sequence camera, bones drawn; red) and, when the sequence
-  has it, the ground-truth skeleton (green, dashed);
-* right, a 3-D view of the foreground point cloud (pixels more than
-  :data:`FOREGROUND_M` in front of the background) and of the body mesh posed by the
+  has it, the ground-truth skeleton (green, dashed), with a colour bar of the depth in
+  metres (the distance along the ray for a radial-distance camera);
+* right, a 3-D view of the foreground point cloud (as the tracker prepares it,
+  :func:`posetrack.tracking.prepare.prepare` with its default parameters: background
+  subtracted, mixed pixels and specks of noise removed) and of the body mesh posed by the
   result's θ (tracker world frame ``W``, turned into the camera frame with
   :func:`posetrack.tracking.frames.world_to_cam`).  Drawn with the camera's y axis
   pointing down the screen's up direction, so that the person stands upright.
@@ -34,7 +36,7 @@ from PIL import Image
 
 from posetrack.body.mesh import build_mesh
 from posetrack.body.skeleton import PARENTS
-from posetrack.camera import Camera, back_project, project
+from posetrack.camera import Camera, project
 from posetrack.database.store import PoseDatabase, read_database
 from posetrack.errors import (
     DatabaseError,
@@ -48,11 +50,11 @@ from posetrack.io.sequence import Sequence, SequenceReader
 from posetrack.progress import Progress, report
 from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.kinematics import SkinModel
+from posetrack.tracking.prepare import prepare
 
 FloatArray = NDArray[np.float64]
 
 __all__ = [
-    "FOREGROUND_M",
     "BodyModel",
     "FrameRangeError",
     "RenderOutput",
@@ -63,9 +65,9 @@ __all__ = [
     "render_result",
 ]
 
-#: A pixel is foreground when it is this much nearer than the background, metres.
-FOREGROUND_M = 0.05
 _MAX_CLOUD_POINTS = 4000
+#: The colour bar's label of the depth panel, by the camera's ``depth_kind``.
+_DEPTH_LABEL = {"radial": "distance along the ray (m)", "z": "depth (m)"}
 
 
 @dataclass(frozen=True, eq=False)
@@ -230,10 +232,10 @@ def _draw_skeleton(ax: Any, uv: FloatArray, style: dict[str, Any]) -> None:
 def _cloud(
     depth_m: NDArray[np.floating], background_m: NDArray[np.floating], cam: Camera
 ) -> FloatArray:
-    d = np.asarray(depth_m, dtype=np.float64)
-    bg = np.asarray(background_m, dtype=np.float64)
-    fg = (d > 0) & ((bg <= 0) | (d < bg - FOREGROUND_M))
-    pts = back_project(np.where(fg, d, 0.0), cam)[fg]
+    """The foreground points the tracker sees (:func:`~posetrack.tracking.prepare.prepare`
+    with its defaults), metres, camera frame; at most :data:`_MAX_CLOUD_POINTS`."""
+    prep = prepare(depth_m, background_m, cam)
+    pts = prep.points_cam[prep.mask]
     if pts.shape[0] > _MAX_CLOUD_POINTS:
         step = int(np.ceil(pts.shape[0] / _MAX_CLOUD_POINTS))
         pts = pts[::step]
@@ -288,8 +290,11 @@ def render_frame(
     d = np.asarray(depth_m, dtype=np.float64)
     valid = d[d > 0]
     vmin, vmax = (float(valid.min()), float(valid.max())) if valid.size else (0.0, 1.0)
-    ax.imshow(np.ma.masked_less_equal(d, 0.0), cmap="viridis", vmin=vmin, vmax=vmax)
+    im = ax.imshow(np.ma.masked_less_equal(d, 0.0), cmap="viridis", vmin=vmin, vmax=vmax)
     ax.set_facecolor("black")
+    cbar = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02)
+    cbar.set_label(_DEPTH_LABEL.get(cam.depth_kind, "depth (m)"))
+    cbar.ax.tick_params(labelsize=8)
     if sequence.joints_cam is not None:
         uv_gt, _ = project(sequence.joints_cam[k], cam)
         _draw_skeleton(ax, uv_gt, {"color": "lime", "linestyle": "--", "linewidth": 1.5})

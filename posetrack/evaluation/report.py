@@ -7,8 +7,10 @@ them, grouped by (mode, resolution), into an
 :class:`~posetrack.evaluation.schema.EvaluationReport`.  :func:`write_report` writes
 ``report.json`` (:func:`~posetrack.evaluation.schema.report_json`), ``per_sequence.csv``,
 ``per_joint.csv``, ``timing.csv`` (``ablation.csv`` with several modes), ``report.md``
-(:mod:`posetrack.evaluation.tables`) and ``figures/*.png``, each atomically, and only
-once all of them are made.  The data of Fig. 3 come from ``posetrack bench-extrema``
+and ``report.html`` (one content, :mod:`posetrack.evaluation.tables`, written by
+:mod:`~posetrack.evaluation.document` and :mod:`~posetrack.evaluation.html_report`)
+and ``figures/*.png``, each atomically, and only once all of them are made.  The data
+of Fig. 3 come from ``posetrack bench-extrema``
 (:func:`posetrack.tracking.extrema_bench.bench_extrema`, read by
 :func:`read_extrema_cost`).
 
@@ -53,7 +55,15 @@ import numpy as np
 from posetrack.batch import BatchParams, Task, TaskFailure, raise_failures, run_tasks
 from posetrack.errors import EvaluationError
 from posetrack.evaluation import plots
-from posetrack.evaluation.metrics import METRICS, MarkerErrorSequence, Metric, VoteSequence
+from posetrack.evaluation.document import to_markdown
+from posetrack.evaluation.html_report import to_html
+from posetrack.evaluation.metrics import (
+    METRICS,
+    MarkerErrorSequence,
+    Metric,
+    TrackedSequence,
+    VoteSequence,
+)
 from posetrack.evaluation.schema import (
     KIND,
     SCHEMA_VERSION,
@@ -66,7 +76,7 @@ from posetrack.evaluation.schema import (
     Scores,
     report_json,
 )
-from posetrack.evaluation.tables import csv_text, report_markdown, report_tables
+from posetrack.evaluation.tables import FigurePaths, csv_text, report_document, report_tables
 from posetrack.io.atomic import write_bytes_atomic
 from posetrack.io.result import SequenceLocation, TrackResult, locate_sequence, read_result
 from posetrack.io.sequence import Sequence as PtSequence
@@ -430,54 +440,75 @@ def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "sequence"
 
 
-def _figures(report: EvaluationReport) -> tuple[dict[str, bytes], dict[str, str]]:
-    """The figures' PNG bytes by path in the report folder, and their links by label."""
+def _figures(report: EvaluationReport) -> tuple[dict[str, bytes], FigurePaths]:
+    """The figures' PNG bytes by path in the report folder, and where each one is."""
     files: dict[str, bytes] = {}
-    links: dict[str, str] = {}
-    for s in report.primary.sequences:
+    frame_error: dict[str, str] = {}
+    p = report.primary
+    for s in p.sequences:
         me = s.value(MarkerErrorSequence)
         if me is None:
             continue
         vote = s.value(VoteSequence)
+        tr = s.value(TrackedSequence)
         rel = f"figures/error_{_safe(s.name)}.png"
         files[rel] = plots.frame_error_png(
             s.name,
             me.frame_error_mm,
             vote.database_frames if vote is not None else [],
+            mode=p.key,
+            untracked_frames=tr.untracked_frames if tr is not None else (),
             mean_error_mm=me.stats.mean_error_mm,
         )
-        links[f"per-frame error, {s.name}"] = rel
+        frame_error[s.name] = rel
     ab = report.ablation
+    ablation = None
     if ab:
-        seqs = [r.sequence for r in ab.rows]
-        means = {m: [r.mean_mm[m] for r in ab.rows] for m in ab.columns}
-        stds = {m: [r.std_mm[m] for r in ab.rows] for m in ab.columns}
-        files["figures/ablation.png"] = plots.ablation_png(seqs, means, stds)
-        links["ablation (Fig. 5)"] = "figures/ablation.png"
+        groups = [r.sequence for r in ab.rows]
+        errors: dict[str, list[list[float | None]]] = {}
+        for m in ab.columns:
+            per_seq = []
+            for name in groups:
+                sc = report.modes[m].sequence(name)
+                me = None if sc is None else sc.value(MarkerErrorSequence)
+                per_seq.append(list(me.frame_error_mm) if me is not None else [])
+            pooled = [v for name, e in zip(groups, per_seq, strict=True)
+                      if name in ab.combined_sequences for v in e]  # fmt: skip
+            errors[m] = [*per_seq, pooled] if len(groups) > 1 else per_seq
+        labels = [*groups, plots.POOLED] if len(groups) > 1 else groups
+        ablation = "figures/ablation.png"
+        files[ablation] = plots.ablation_png(labels, errors)
+    extrema = None
     if report.extrema_cost:
-        files["figures/extrema_cost.png"] = plots.extrema_cost_png(report.extrema_cost)
-        links["extrema cost per n (Fig. 3)"] = "figures/extrema_cost.png"
-    return files, links
+        extrema = "figures/extrema_cost.png"
+        files[extrema] = plots.extrema_cost_png(report.extrema_cost)
+    return files, FigurePaths(frame_error, ablation, extrema)
 
 
 def write_report(report: EvaluationReport, out_dir: str | Path) -> dict[str, Path]:
     """Write the report files into ``out_dir`` (created), each atomically.
 
     Every file is made in memory first, so that a failure writes nothing.
+    ``report.md`` and ``report.html`` render one
+    :func:`~posetrack.evaluation.tables.report_document`; the HTML file embeds the
+    figures, so that it can be opened, or sent, on its own.
 
     Returns
     -------
     dict of str -> Path
-        The files written (``report.json``, ``report.md``, the CSV tables, the figures).
+        The files written (``report.json``, ``report.md``, ``report.html``, the CSV
+        tables, the figures).
     """
     out = Path(out_dir)
     regen = f"made by: {report.provenance.get('command') or 'posetrack.evaluation.evaluate'}"
-    files, fig_links = _figures(report)
+    files, fig_paths = _figures(report)
     tables = report_tables(report)
     for tname, df in tables.items():
         files[f"{tname}.csv"] = csv_text(df, regen).encode("utf-8")
     files["report.json"] = to_json(report_json(report), finite=True).encode("utf-8")
-    files["report.md"] = report_markdown(report, tables, fig_links, regen).encode("utf-8")
+    doc = report_document(report, tables, fig_paths, regen)
+    files["report.md"] = to_markdown(doc).encode("utf-8")
+    files["report.html"] = to_html(doc, files).encode("utf-8")
     written: dict[str, Path] = {}
     (out / "figures").mkdir(parents=True, exist_ok=True)
     for rel, b in files.items():

@@ -10,6 +10,7 @@ from click.testing import CliRunner
 from posetrack_cli.main import cli
 
 from posetrack.body.mesh import build_mesh
+from posetrack.body.preview import preview_figure
 from posetrack.body.skeleton import BodyShape, default_skeleton
 from posetrack.body.skinning import skin
 from posetrack.io.obj import read_obj
@@ -32,6 +33,28 @@ def test_rest_pose_obj_and_png(runner: CliRunner, tmp_path: Path) -> None:
     data = png.read_bytes()
     assert data[:8] == PNG_SIGNATURE and len(data) > 10_000
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.obj", "x.png"]
+
+
+def test_the_preview_has_its_axes_in_metres() -> None:
+    """Issue 12: both views are labelled, in metres, at the mesh's own coordinates."""
+    mesh = build_mesh(default_skeleton())
+    v = mesh.rest_vertices_m
+    fig = preview_figure(v, mesh.faces, title="rest pose")
+    front, side = fig.axes
+    assert front.get_xlabel() == "x, to the body's left (m)"
+    assert front.get_ylabel() == "y, up (m)"
+    assert side.get_xlabel() == "z, to the front (m)"
+    # the limits are the vertices' extents in metres (5 % padding), not pixels
+    span_x, span_y = np.ptp(v[:, 0]), np.ptp(v[:, 1])
+    pad = 0.05 * max(span_x, span_y)
+    assert front.get_xlim() == pytest.approx((v[:, 0].min() - pad, v[:, 0].max() + pad))
+    assert front.get_ylim() == pytest.approx((v[:, 1].min() - pad, v[:, 1].max() + pad))
+    assert side.get_ylim() == pytest.approx(front.get_ylim(), abs=0.05)
+    # the side view looks from +X: its right is -Z, so its ticks show z itself
+    assert side.get_xlim()[0] == pytest.approx(-v[:, 2].max() - 0.05 * max(np.ptp(v[:, 2]),
+                                                                          span_y))  # fmt: skip
+    assert side.xaxis.get_major_formatter()(-0.2, 0) == "0.2"
+    assert fig.texts[0].get_text() == "rest pose"
 
 
 def test_shape_options_reshape_the_mesh(runner: CliRunner, tmp_path: Path) -> None:

@@ -14,6 +14,7 @@ from posetrack_cli.main import cli
 from posetrack.camera import camera_profile
 from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import write_database
+from posetrack.evaluation.tables import fmt
 from posetrack.io.result import read_result, write_result
 from posetrack.io.sequence import write_sequence
 from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
@@ -79,7 +80,8 @@ def test_evaluate_writes_the_report(
     r = runner.invoke(cli, ["evaluate", *files, "--out", str(out), "--extrema", str(ext)])
     assert r.exit_code == 0, r.output
     assert "report.md" in r.output and "mm" in r.output
-    for name in ("report.json", "report.md", "per_sequence.csv", "per_joint.csv", "timing.csv"):
+    for name in ("report.json", "report.md", "report.html", "per_sequence.csv", "per_joint.csv",
+                 "timing.csv"):  # fmt: skip
         assert (out / name).is_file(), name
     rep = json.loads((out / "report.json").read_text())
     mean = rep["overall"]["mean_error_mm"]
@@ -116,8 +118,25 @@ def test_evaluate_writes_the_report(
     for p in (out / "figures").glob("*.png"):
         assert p.read_bytes()[:8] == PNG_MAGIC
     md = (out / "report.md").read_text()
-    assert "| sequence | local | db | hybrid |" in md
+    assert "| sequence | n_frames | local | db | hybrid |" in md
     assert "(figures/ablation.png)" in md and "(figures/extrema_cost.png)" in md
+    # the headline: eq. 7 and the tracked share of each mode, the worst sequence, as in
+    # report.json; the hashes only in the appendix at the end
+    lines = [ln for ln in md.splitlines() if ln.startswith("**")]
+    assert [ln.split("**")[1] for ln in lines[:3]] == [
+        "Average marker error", "Frames tracked", "Worst sequence",
+    ]  # fmt: skip
+    for m in ("hybrid", "local", "db"):
+        ov = rep["modes"][m]["overall"]
+        assert f"{m} {fmt(ov['mean_error_mm'])}" in lines[0].replace("**", "")
+        assert f"{m} {100 * ov['tracked_share']:.1f} % ({ov['n_tracked']} of" in lines[1]
+    kick = rep["sequences"]["kick"]
+    assert f"`kick` (mode hybrid, full resolution): {fmt(kick['mean_error_mm'])} mm" in lines[2]
+    head, _, appendix = md.partition("## Appendix")
+    assert all(i["sha256"] in appendix and i["sha256"] not in head for i in rep["inputs"])
+    html = (out / "report.html").read_text(encoding="utf-8")
+    assert html.count('src="data:image/png;base64,') == len(figs)
+    assert "<strong>Worst sequence</strong>" in html
 
 
 def test_evaluate_single_mode(tracked: tuple[Path, Path, Path], tmp_path: Path,

@@ -18,7 +18,7 @@ from posetrack.camera import camera_profile
 from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import read_database, write_database
 from posetrack.io.result import read_result, write_result
-from posetrack.io.sequence import read_sequence, write_sequence
+from posetrack.io.sequence import SequenceReader, read_sequence, write_sequence
 from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
 from posetrack.provenance import file_sha256, make_provenance
 from posetrack.render import (
@@ -27,12 +27,14 @@ from posetrack.render import (
     database_from_provenance,
     output_kind,
     parse_frames,
+    render_frame,
     render_result,
 )
 from posetrack.synth.scene import SceneParams
 from posetrack.synth.sensor import SensorParams
 from posetrack.synth.suites import procedural_as_motion
 from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking.prepare import prepare
 from posetrack.tracking.tracker import TrackerParams, track_sequence
 
 N_FRAMES = 4
@@ -261,3 +263,27 @@ def test_a_changed_sequence_is_refused_unless_given(
     )  # fmt: skip
     assert r.exit_code == 0, r.output
     assert "is not the sequence" in r.stderr
+
+
+def test_the_depth_panel_has_a_colour_bar_in_metres(tracked: tuple[Path, Path]) -> None:
+    """Issue 12: a colour bar says what the depth colours mean, in metres."""
+    res_path, _ = tracked
+    res = read_result(res_path)
+    with SequenceReader(res.sequence_file) as reader:
+        seq = reader.sequence
+        depth = reader.read_frame(1)
+        fig = render_frame(res, seq, 1, depth)
+    assert len(fig.axes) == 3  # depth, its colour bar, the 3-D view (in that order)
+    depth_ax = fig.axes[0]
+    (im,) = depth_ax.images
+    assert im.colorbar is not None and im.colorbar.ax is fig.axes[1]
+    label = im.colorbar.ax.get_ylabel()
+    want = {"radial": "distance along the ray (m)", "z": "depth (m)"}
+    assert label == want[seq.camera.depth_kind]
+    valid = np.asarray(depth)[np.asarray(depth) > 0]
+    assert im.get_clim() == pytest.approx((valid.min(), valid.max()))  # metres, not mm
+    assert 0.5 < valid.min() < valid.max() < 15.0
+    # the 3-D panel shows the cloud the tracker prepares, not the background's noise
+    prep = prepare(depth, seq.background_m, seq.camera)
+    cloud = fig.axes[2].collections[0]
+    assert len(cloud.get_offsets()) == min(int(prep.mask.sum()), 4000)

@@ -167,6 +167,10 @@ def test_a_new_metric_reaches_the_summary_the_table_and_the_json(tmp_path: Path)
     written = write_report(report, tmp_path)
     assert json.loads(written["report.json"].read_text()) == json.loads(json.dumps(data))
     assert "toy_markers" in written["report.md"].read_text()
+    # report.html renders the same content: the new metric's column reaches it as well
+    assert "<th>toy_markers</th>" in written["report.html"].read_text(encoding="utf-8")
+    # without a frame-count metric, the sequence alone leads every part of a table
+    assert "| sequence | mean_error_mm |" in written["report.md"].read_text()
 
 
 def test_a_report_in_memory_reads_back_as_its_file(tmp_path: Path) -> None:
