@@ -20,6 +20,15 @@ final name: a final name never holds a partial or invalid file.  A broken transf
 with an HTTP ``Range`` request when the server answers ``206 Partial Content``, else
 restarted; at most ``retries`` further attempts are made per file.  A file already
 present and valid is skipped; one present but invalid is downloaded again.
+
+Progress is reported at two levels through the ``progress(stage, done, total)``
+callback (:mod:`posetrack.progress`): per file, as the stage ``part/SS/name`` with the
+bytes received of the bytes announced (restarting from 0 when a transfer restarts), and
+overall, as the stage :data:`OVERALL_STAGE` with the files done (downloaded or found
+present) of the files of the plan.
+
+The module imports no numeric library when it loads (the command line reads its
+defaults): the mocap readers that check a file are imported when a file is checked.
 """
 
 from __future__ import annotations
@@ -34,13 +43,12 @@ from pathlib import Path
 
 from posetrack.errors import FetchError, MocapFormatError
 from posetrack.io.atomic import atomic_path
-from posetrack.mocap.amc import read_amc
-from posetrack.mocap.asf import read_asf
 from posetrack.progress import Progress, report
 
 __all__ = [
     "CMU_BASE_URL",
     "CMU_FILES",
+    "OVERALL_STAGE",
     "FetchError",
     "FetchItem",
     "FetchReport",
@@ -65,6 +73,9 @@ CMU_FILES: tuple[tuple[str, str, tuple[str, ...]], ...] = (
     ("heldout", "16", ("15",)),
     ("heldout", "141", ("01", "04")),
 )
+
+#: The progress stage of the whole fetch: ``progress(OVERALL_STAGE, files_done, n_files)``.
+OVERALL_STAGE = "cmu files"
 
 _CHUNK = 64 * 1024
 
@@ -163,6 +174,9 @@ def cmu_plan(
 
 def _check(path: Path, item: FetchItem) -> str | None:
     """``None`` if ``path`` parses as the item's kind of file, else the reason."""
+    from posetrack.mocap.amc import read_amc
+    from posetrack.mocap.asf import read_asf
+
     try:
         skel = read_asf(path if item.asf is None else item.asf)
         if item.asf is not None:
@@ -204,6 +218,7 @@ def _transfer(
         length = resp.headers.get("Content-Length")
         total = start + int(length) if length is not None and length.isdigit() else None
         done = start
+        report(progress, item.label, done, total or 0)
         with tmp.open(mode) as f:
             while True:
                 block = resp.read(_CHUNK)
@@ -291,8 +306,10 @@ def fetch_cmu(
     backoff_s : float
         Wait before retry ``k`` is ``k * backoff_s`` seconds.
     progress : callable, optional
-        ``progress(label, bytes_done, bytes_total)`` while downloading (total 0 when
-        the server does not say).
+        ``progress(label, bytes_done, bytes_total)`` while a file downloads (``label``
+        is ``part/SS/name``; ``bytes_total`` 0 when the server does not say; from 0
+        again when a transfer restarts), and ``progress(OVERALL_STAGE, files_done,
+        n_files)`` before the first file and after each one, downloaded or skipped.
 
     Returns
     -------
@@ -311,12 +328,14 @@ def fetch_cmu(
     downloaded: list[Path] = []
     skipped: list[Path] = []
     n_bytes = 0
-    for item in plan:
+    report(progress, OVERALL_STAGE, 0, len(plan))
+    for k, item in enumerate(plan):
         if item.dest.is_file() and _check(item.dest, item) is None:
             skipped.append(item.dest)
-            continue
-        n_bytes += _download(
-            item, retries=retries, timeout_s=timeout_s, backoff_s=backoff_s, progress=progress
-        )
-        downloaded.append(item.dest)
+        else:
+            n_bytes += _download(
+                item, retries=retries, timeout_s=timeout_s, backoff_s=backoff_s, progress=progress
+            )
+            downloaded.append(item.dest)
+        report(progress, OVERALL_STAGE, k + 1, len(plan))
     return FetchReport(Path(to) / "cmu-mocap", tuple(downloaded), tuple(skipped), n_bytes)

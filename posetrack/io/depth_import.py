@@ -1,28 +1,45 @@
-"""Import a recorded depth stream (a folder of 16-bit PNG frames) as a benchmark sequence.
+"""Import a recorded depth stream as a benchmark sequence.
 
-The usual Kinect / RealSense / OpenNI dump is a folder of single-channel 16-bit PNGs, one
-per frame, holding depth in millimetres (0 = no return), plus the camera intrinsics.
-:func:`import_depth_folder` turns such a folder into a sequence file
-(:mod:`posetrack.io.sequence`), streaming the frames so that long recordings never sit
-in memory at once.  The inputs are documented in ``datasets/FORMAT.md`` ("Import
+Three layouts of recording are read, each documented in ``datasets/FORMAT.md`` ("Import
 inputs"):
 
-- **frames**: the files of the folder matching a pattern (``*.png``), ordered by the last
-  number in their names (``depth_9.png`` before ``depth_10.png``); that number is the
-  frame's ``source_frame`` and what the marker CSV's ``frame`` column refers to.
+- **PNG folder** (``"png"``): the usual Kinect / RealSense / OpenNI dump, a folder of
+  single-channel 16-bit PNGs, one per frame, holding depth in millimetres (0 = no
+  return).  The frames are the files matching a pattern (``*.png``), ordered by the
+  last number in their names (``depth_9.png`` before ``depth_10.png``); that number is
+  the frame's ``source_frame`` and what the marker CSV's ``frame`` column refers to.
+- **TUM RGB-D folder** (``"tum"``): a folder with ``depth.txt``, whose lines
+  ``timestamp filename`` list 16-bit PNGs holding depth × 5000 (5000 units per metre).
+  The frames come in the order of the list; ``source_frame`` is the 0-based position in
+  it, and the frame times are the timestamps (seconds from the first).
+- **NumPy stack** (``"npy"``): a ``.npy`` file, or one array of a ``.npz`` file, of
+  shape (F, H, W), in metres or millimetres (``npy_units``); ``source_frame`` is the
+  index along the first axis.  A ``.npy`` file is memory-mapped, so that long stacks
+  stream.
+
+:func:`import_depth` turns any of them into a sequence file
+(:mod:`posetrack.io.sequence`), streaming the frames so that long recordings never sit
+in memory at once.  Each layout is a :class:`FrameSource`, which gives the frames as
+float32 metres; from there on (the background estimate, the marker CSV, the sequence
+writer and the provenance with the inputs' hashes) the layouts share one path.  The
+other inputs:
+
 - **intrinsics** (JSON): ``fx, fy, cx, cy, width, height`` required; ``fps``,
   ``depth_kind`` and ``camera_name`` optional; RealSense spellings ``ppx``/``ppy`` and a
   nesting under ``"intrinsics"`` accepted.
-- **background** (optional PNG): the scene without the actor.  Without it, the
-  per-pixel maximum over the first ``background_frames`` frames is used.
+- **background** (optional): the scene without the actor, in the frames' layout (a
+  16-bit PNG of the same scale, or a (H, W) ``.npy`` array in the stack's units).
+  Without it, the per-pixel maximum over the first ``background_frames`` frames is used.
 - **markers** (optional CSV): ``frame,marker,x,y,z[,visible][,vertex]`` rows, metres,
   camera frame.
 
-Depth values become metres as ``value / 1000`` in float32 (1234 mm → 1.234 m).
+PNG values become metres as ``value / units_per_metre`` in float32, correctly rounded
+(1234 mm → the float32 nearest to 1.234 m; 6170 TUM units → the nearest to 1.234 m).
 """
 
 from __future__ import annotations
 
+import abc
 import csv
 import functools
 import hashlib
@@ -30,21 +47,27 @@ import io
 import itertools
 import json
 import math
+import os
 import re
 import struct
+import zipfile
+import zlib
+from collections.abc import Iterator
 from collections.abc import Sequence as SequenceABC
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, Literal, cast
 
 import numpy as np
 from numpy.typing import NDArray
 from PIL import Image
 
-from posetrack.camera import Camera, DepthKind
+from posetrack.camera import FPS_RANGE, Camera, DepthKind
 from posetrack.errors import ConfigError, DepthImportError
 from posetrack.io.files import not_a_file
 from posetrack.io.sequence import (
+    MAX_ABS_VALUE,
     Sequence,
     SequenceWriter,
     body_mesh_vertex_count,
@@ -54,59 +77,118 @@ from posetrack.progress import Progress, report
 from posetrack.provenance import make_provenance
 
 __all__ = [
+    "LAYOUTS",
     "DepthImportError",
     "FrameFile",
+    "FrameSource",
     "ImportParams",
     "MarkerTrack",
+    "TumFrame",
+    "detect_layout",
     "find_depth_frames",
-    "import_depth_folder",
+    "import_depth",
+    "open_depth_stack",
+    "open_frame_source",
     "png_header",
     "read_depth_png",
     "read_intrinsics",
     "read_marker_csv",
+    "read_tum_depth_list",
 ]
 
 FloatArray = NDArray[np.float64]
+Float32Array = NDArray[np.float32]
 UInt16Array = NDArray[np.uint16]
+Layout = Literal["png", "tum", "npy"]
+NpyUnits = Literal["m", "mm"]
 
-#: PNG units per metre (the frames hold millimetres).
+#: The layouts of an import input (module docstring).
+LAYOUTS: tuple[Layout, ...] = ("png", "tum", "npy")
+#: PNG units per metre of a PNG folder (the frames hold millimetres).
 UNITS_PER_METRE = 1000.0
+#: PNG units per metre of a TUM RGB-D folder's depth PNGs.
+TUM_UNITS_PER_METRE = 5000.0
+#: The file of a TUM RGB-D folder that lists its depth frames.
+TUM_DEPTH_LIST = "depth.txt"
+#: Largest magnitude of a TUM timestamp, seconds (the year 33658; Unix time is ~1.7e9).
+MAX_TIMESTAMP_S = 1e12
+#: Largest depth a NumPy stack in metres may hold; a larger value suggests millimetres.
+MAX_STACK_DEPTH_M = 20.0
+#: A stack in millimetres whose largest depth is at most this (2 cm) is taken for metres.
+MIN_STACK_MAX_MM = 20.0
+#: Frame rate when neither the flag, the intrinsics nor the timestamps give one.
+DEFAULT_FPS = 30.0
 #: Largest marker coordinate a marker CSV may give, metres (no depth camera sees farther).
 MAX_MARKER_M = 1000.0
+#: The largest 16-bit PNG value.
+_PNG_MAX = 65535
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _IHDR_END = 29  # signature (8), IHDR length and type (8), IHDR data (13)
 _PNG_END = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # the IEND chunk: length, type, CRC
 _COLOUR_TYPES = {0: "grayscale", 2: "RGB", 3: "palette", 4: "grayscale+alpha", 6: "RGBA"}
 _NUMBER = re.compile(r"\d+")
+_DEFAULT_PATTERN = "*.png"
+_NPY_MAGIC = b"\x93NUMPY"
+_ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")  # a zip's first entry, or an empty zip
+# what numpy's .npy/.npz reader and zipfile raise on a damaged or foreign file
+_NUMPY_READ_ERRORS = (
+    ValueError,
+    OSError,
+    EOFError,
+    OverflowError,
+    MemoryError,
+    TypeError,
+    SyntaxError,
+    KeyError,
+    NotImplementedError,
+    RuntimeError,
+    zipfile.BadZipFile,
+    zlib.error,
+)
 
 
 @dataclass(frozen=True)
 class ImportParams:
-    """Settings of the depth-folder import.
+    """Settings of the depth import.
 
     Attributes
     ----------
     pattern : str
-        Glob of the frame files inside the folder.
+        Glob of the frame files inside a PNG folder (other layouts list their frames).
     fps : float or None
-        Frame rate, frames per second; ``None``: the intrinsics file's ``fps``, else 30.
+        Frame rate, frames per second; ``None``: the intrinsics file's ``fps``, else (TUM)
+        one over the median interval of the timestamps, else 30.
     depth_kind : {"z", "radial"} or None
-        What the PNG values measure; ``None``: the intrinsics file's, else ``"z"``
-        (Kinect, RealSense and OpenNI give z depth).
+        What the depth values measure; ``None``: the intrinsics file's, else ``"z"``
+        (Kinect, RealSense, OpenNI and TUM give z depth).
     name : str or None
-        Sequence name; ``None``: the folder's name.
+        Sequence name; ``None``: the folder's name (a stack: the file's name without its
+        suffix).
     background_frames : int
-        Without a background PNG, the background is the per-pixel maximum over this many
-        first frames (>= 1).  0 is "no return", so the maximum is the farthest surface
-        seen; the actor must have moved away from every pixel of the scene during these
-        frames, or their silhouette stays in the background.
+        Without a background file, the background is the per-pixel maximum over this
+        many first frames (>= 1).  0 is "no return", so the maximum is the farthest
+        surface seen; the actor must have moved away from every pixel of the scene during
+        these frames, or their silhouette stays in the background.
+    layout : {"png", "tum", "npy"} or None
+        The input's layout; ``None``: detected (:func:`detect_layout`).
+    depth_scale : float or None
+        PNG units per metre (PNG folders and TUM); ``None``: 1000 (millimetres) for a PNG
+        folder, 5000 for TUM.  At least 65.535, so that 65535 is at most 1000 m.
+    npy_units : {"m", "mm"} or None
+        Units of a NumPy stack's values; required for a stack, not given otherwise.
+    npz_key : str or None
+        The array of a ``.npz`` file to import; ``None``: its only array.
     """
 
-    pattern: str = "*.png"
+    pattern: str = _DEFAULT_PATTERN
     fps: float | None = None
     depth_kind: DepthKind | None = None
     name: str | None = None
     background_frames: int = 30
+    layout: Layout | None = None
+    depth_scale: float | None = None
+    npy_units: NpyUnits | None = None
+    npz_key: str | None = None
 
     def __post_init__(self) -> None:
         if self.background_frames < 1:
@@ -117,6 +199,18 @@ class ImportParams:
             raise ConfigError(f"depth_kind must be 'radial' or 'z', got {self.depth_kind!r}")
         if self.name is not None and name_problem(self.name) is not None:
             raise ConfigError(f"name {name_problem(self.name)}")
+        if self.layout is not None and self.layout not in LAYOUTS:
+            raise ConfigError(f"layout must be one of {', '.join(LAYOUTS)}, got {self.layout!r}")
+        if self.depth_scale is not None and not (
+            math.isfinite(self.depth_scale) and _PNG_MAX / self.depth_scale <= MAX_ABS_VALUE
+        ):
+            raise ConfigError(
+                f"depth_scale must be a finite number of units per metre of at least "
+                f"{_PNG_MAX / MAX_ABS_VALUE:g} (65535 units at most {MAX_ABS_VALUE:g} m), "
+                f"got {self.depth_scale}"
+            )
+        if self.npy_units is not None and self.npy_units not in ("m", "mm"):
+            raise ConfigError(f"npy_units must be 'm' or 'mm', got {self.npy_units!r}")
 
 
 @dataclass(frozen=True)
@@ -124,6 +218,28 @@ class FrameFile:
     """One depth frame file: its frame number (the last number in its name) and path."""
 
     number: int
+    path: Path
+
+
+@dataclass(frozen=True)
+class TumFrame:
+    """One frame listed by a TUM RGB-D ``depth.txt``.
+
+    Attributes
+    ----------
+    line : int
+        Its line in ``depth.txt`` (1-based).
+    timestamp_s : float
+        Its timestamp, seconds (TUM: since the Unix epoch).
+    name : str
+        The file name as listed, relative to the folder (``depth/1305031102.160407.png``).
+    path : Path
+        The file.
+    """
+
+    line: int
+    timestamp_s: float
+    name: str
     path: Path
 
 
@@ -189,19 +305,30 @@ def _parse_png_header(path: str | Path, head: bytes) -> tuple[int, int, int, str
     return int(width), int(height), head[24], _COLOUR_TYPES.get(head[25], f"type-{head[25]}")
 
 
-def _require_16bit_gray(path: str | Path, header: tuple[int, int, int, str]) -> None:
+def _units_name(units_per_metre: float) -> str:
+    """``"millimetres"`` for 1000, else ``"<n> units per metre"``, for messages."""
+    return "millimetres" if units_per_metre == UNITS_PER_METRE else f"{units_per_metre:g} per metre"
+
+
+def _require_16bit_gray(
+    path: str | Path,
+    header: tuple[int, int, int, str],
+    units_per_metre: float = UNITS_PER_METRE,
+) -> None:
     _, _, bits, colour = header
     if bits != 16 or colour != "grayscale":
         raise DepthImportError(
             path,
             f"{bits}-bit {colour} PNG; depth frames must be single-channel 16-bit PNGs "
-            "(millimetres)",
+            f"({_units_name(units_per_metre)})",
         )
 
 
-def _decode_png(path: str | Path, data: bytes) -> UInt16Array:
+def _decode_png(
+    path: str | Path, data: bytes, units_per_metre: float = UNITS_PER_METRE
+) -> UInt16Array:
     header = _parse_png_header(path, data[:_IHDR_END])
-    _require_16bit_gray(path, header)
+    _require_16bit_gray(path, header, units_per_metre)
     if not data.endswith(_PNG_END):
         # Pillow decodes a PNG whose end is cut off silently when its image data is whole
         raise DepthImportError(path, "unreadable PNG (truncated: no IEND chunk at the end)")
@@ -215,7 +342,7 @@ def _decode_png(path: str | Path, data: bytes) -> UInt16Array:
         raise DepthImportError(path, f"unreadable PNG ({' '.join(str(exc).split())})") from exc
     if not mode.startswith("I") or raw.ndim != 2:
         raise DepthImportError(path, f"PNG decodes as mode {mode}, not 16-bit grayscale")
-    if raw.dtype.kind not in "iu" or (raw.size and (raw.min() < 0 or raw.max() > 0xFFFF)):
+    if raw.dtype.kind not in "iu" or (raw.size and (raw.min() < 0 or raw.max() > _PNG_MAX)):
         raise DepthImportError(path, f"PNG decodes to values outside 0..65535 (mode {mode})")
     out: UInt16Array = raw.astype(np.uint16)
     if out.shape != (header[1], header[0]):
@@ -229,7 +356,8 @@ def read_depth_png(path: str | Path) -> UInt16Array:
     Returns
     -------
     (H, W) uint16
-        The stored values (millimetres for a depth frame; 0 = no return).
+        The stored values (millimetres for a depth frame of a PNG folder, 1/5000 m for
+        TUM; 0 = no return).
 
     Raises
     ------
@@ -239,9 +367,14 @@ def read_depth_png(path: str | Path) -> UInt16Array:
     return _decode_png(path, _read_bytes(Path(path)))
 
 
-def _to_metres(raw: UInt16Array) -> NDArray[np.float32]:
-    # float32 division is correctly rounded: 1234 → the float32 nearest to 1.234
-    out: NDArray[np.float32] = raw.astype(np.float32) / np.float32(UNITS_PER_METRE)
+def _to_metres(raw: UInt16Array, units_per_metre: float = UNITS_PER_METRE) -> Float32Array:
+    """``raw / units_per_metre`` as float32, correctly rounded.
+
+    The quotient is taken in float64 and rounded to float32: for a scale that float32
+    holds exactly (1000, 5000) that is the correctly rounded float32 quotient, since
+    float64 has more than twice float32's precision (1234 → the float32 nearest to 1.234).
+    """
+    out: Float32Array = (raw.astype(np.float64) / float(units_per_metre)).astype(np.float32)
     return out
 
 
@@ -296,7 +429,11 @@ _NUMBERS = ("fx", "fy", "cx", "cy", "fps", "width", "height")
 
 
 def read_intrinsics(
-    path: str | Path, *, fps: float | None = None, depth_kind: DepthKind | None = None
+    path: str | Path,
+    *,
+    fps: float | None = None,
+    depth_kind: DepthKind | None = None,
+    default_fps: float = DEFAULT_FPS,
 ) -> Camera:
     """The camera of an intrinsics JSON file.
 
@@ -309,7 +446,11 @@ def read_intrinsics(
         may sit in an ``"intrinsics"`` object (RealSense style; keys outside it still
         count).  ``model`` and ``coeffs`` (distortion) are ignored; other keys are errors.
     fps, depth_kind : optional
-        Override the file's values.  Defaults when neither gives one: 30 fps, ``"z"``.
+        Override the file's values.  Defaults when neither gives one: ``default_fps``,
+        ``"z"``.
+    default_fps : float
+        Frame rate when neither ``fps`` nor the file gives one (an import of TUM frames
+        passes the rate of their timestamps).
 
     Raises
     ------
@@ -335,7 +476,7 @@ def read_intrinsics(
             fy=float(number["fy"]),
             cx=float(number["cx"]),
             cy=float(number["cy"]),
-            fps=float(fps if fps is not None else number.get("fps", 30.0)),
+            fps=float(fps if fps is not None else number.get("fps", default_fps)),
             depth_kind=cast(DepthKind, kind),
             name=name,
         )
@@ -642,23 +783,669 @@ def _csv_bool(path: Path, line_no: int, text: str) -> bool:
     raise DepthImportError(path, f"visible {text!r} is not 1/0 or true/false", line=line_no)
 
 
+# --------------------------------------------------------------------------- TUM RGB-D
+
+
+def read_tum_depth_list(folder: str | Path) -> list[TumFrame]:
+    """The frames a TUM RGB-D folder's ``depth.txt`` lists, in its order.
+
+    Parameters
+    ----------
+    folder : str or Path
+        A folder holding ``depth.txt``: UTF-8 text whose lines are ``timestamp
+        filename`` (separated by spaces or tabs; the timestamp in seconds, the file name
+        relative to the folder), after comment lines starting with ``#``; blank lines
+        are skipped.
+
+    Returns
+    -------
+    list of TumFrame
+        At least one, with strictly increasing timestamps.
+
+    Raises
+    ------
+    DepthImportError
+        ``depth.txt`` missing or unreadable, or a line (named by its number) that is not
+        ``timestamp filename``, a timestamp that is not a finite number (of at most
+        :data:`MAX_TIMESTAMP_S` in magnitude) or not after the one before, a listed file
+        that does not exist or is listed twice; or no frame listed.
+    """
+    root = Path(folder)
+    p = root / TUM_DEPTH_LIST
+    problem = not_a_file(p, "file")
+    if problem:
+        raise DepthImportError(
+            p, f"{problem} (a TUM RGB-D folder lists its depth frames in {TUM_DEPTH_LIST})"
+        )
+    try:
+        text = p.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise DepthImportError(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    frames: list[TumFrame] = []
+    stamps: list[str] = []
+    seen: dict[str, int] = {}
+    # lines end at "\n" only (as editors count them), with an optional "\r" before it
+    for line_no, raw in enumerate(text.split("\n"), start=1):
+        line = raw.removesuffix("\r").strip(" \t")
+        if not line or line.startswith("#"):
+            continue
+        fields = re.split(r"[ \t]+", line)
+        if len(fields) != 2:
+            raise DepthImportError(
+                p, f"expected 'timestamp filename', got {len(fields)} fields", line=line_no
+            )
+        stamp, name = fields
+        t = _timestamp(p, line_no, stamp)
+        if frames and not t > frames[-1].timestamp_s:
+            prev = frames[-1]
+            raise DepthImportError(
+                p,
+                f"timestamp {stamp} is not after {stamps[-1]} (line {prev.line}); "
+                "the timestamps must increase",
+                line=line_no,
+            )
+        if "\x00" in name:
+            raise DepthImportError(p, "file name holds a NUL character", line=line_no)
+        key = os.path.normpath(name)
+        if key in seen:
+            raise DepthImportError(
+                p, f"{name} is listed again (first on line {seen[key]})", line=line_no
+            )
+        seen[key] = line_no
+        path = root / name
+        problem = not_a_file(path, "file")
+        if problem:
+            raise DepthImportError(p, f"{name}: {problem}", line=line_no)
+        frames.append(TumFrame(line_no, t, name, path))
+        stamps.append(stamp)
+    if not frames:
+        raise DepthImportError(p, "lists no depth frames (no line 'timestamp filename')")
+    return frames
+
+
+def _timestamp(path: Path, line_no: int, text: str) -> float:
+    try:
+        if not _plain(text):
+            raise ValueError(text)
+        t = float(text)
+    except ValueError:
+        raise DepthImportError(
+            path, f"timestamp {_short(text)} is not a number", line=line_no
+        ) from None
+    if not (math.isfinite(t) and abs(t) <= MAX_TIMESTAMP_S):
+        raise DepthImportError(
+            path,
+            f"timestamp {_short(text)} is not a finite number of at most {MAX_TIMESTAMP_S:g} s",
+            line=line_no,
+        )
+    return t
+
+
+def _tum_times(path: Path, frames: list[TumFrame]) -> tuple[FloatArray, float | None]:
+    """Frame times from the first (s) and the rate of the median interval (or None)."""
+    stamps = np.array([f.timestamp_s for f in frames], dtype=np.float64)
+    times = stamps - stamps[0]
+    steps = np.diff(times)
+    if steps.size and not (steps > 0).all():
+        k = int(np.argmin(steps > 0)) + 1
+        raise DepthImportError(
+            path,
+            "timestamp too close to the one before to be told apart after the first is subtracted",
+            line=frames[k].line,
+        )
+    if not steps.size:
+        return times, None
+    median_s = float(np.median(steps))
+    fps = 1.0 / median_s
+    if not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
+        raise DepthImportError(
+            path,
+            f"the median interval between timestamps, {median_s:g} s, is {fps:g} frames per "
+            f"second, outside [{FPS_RANGE[0]:g}, {FPS_RANGE[1]:g}]",
+        )
+    return times, fps
+
+
+# --------------------------------------------------------------------------- NumPy stacks
+
+
+def open_depth_stack(
+    path: str | Path, *, npz_key: str | None = None
+) -> tuple[NDArray[Any], str | None]:
+    """The depth array of a ``.npy`` or ``.npz`` file, checked for shape and dtype.
+
+    Parameters
+    ----------
+    path : str or Path
+        A ``.npy`` file (told by its content, not its name), memory-mapped read-only so
+        that its frames are read one at a time; or a ``.npz`` file, whose array is
+        loaded whole.  Object arrays (pickles) are refused.
+    npz_key : str, optional
+        The array of a ``.npz`` file; default its only array.  Not for a ``.npy`` file.
+
+    Returns
+    -------
+    array : (F, H, W) integer or float array
+        F >= 1.
+    key : str or None
+        The ``.npz`` array's name (``None`` for a ``.npy`` file).
+
+    Raises
+    ------
+    DepthImportError
+        Not a NumPy file, an unreadable or truncated one, an ``.npz`` without the array
+        asked for (naming the arrays it has) or with several and no ``npz_key``, an array
+        whose dtype is not an integer or float, or whose shape is not (F, H, W) with F >= 1.
+    """
+    p = Path(path)
+    problem = not_a_file(p, "NumPy file")
+    if problem:
+        raise DepthImportError(p, problem)
+    try:
+        with p.open("rb") as fh:
+            magic = fh.read(6)
+    except OSError as exc:
+        raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
+    key: str | None = None
+    if magic == _NPY_MAGIC:
+        if npz_key is not None:
+            raise DepthImportError(
+                p, f"a .npy file holds one array; an npz key ({npz_key!r}) is for .npz files"
+            )
+        try:
+            arr = np.load(p, mmap_mode="r", allow_pickle=False)
+        except _NUMPY_READ_ERRORS as exc:
+            raise DepthImportError(p, f"unreadable .npy file ({_one_line(exc)})") from exc
+    elif magic[:4] in _ZIP_MAGIC:
+        arr, key = _npz_array(p, npz_key)
+    else:
+        raise DepthImportError(p, "not a NumPy .npy or .npz file")
+    if not isinstance(arr, np.ndarray):
+        raise DepthImportError(p, f"member {key!r} is not a .npy array")
+    if arr.dtype.kind not in "iuf":
+        raise DepthImportError(
+            p, f"depth of dtype {arr.dtype} is not numeric (integers or floats wanted)"
+        )
+    if arr.ndim != 3:
+        hint = "; a single frame is a stack of shape (1, H, W)" if arr.ndim == 2 else ""
+        raise DepthImportError(
+            p, f"array of shape {arr.shape}: depth stacks are (frames, height, width){hint}"
+        )
+    if arr.shape[0] == 0:
+        raise DepthImportError(p, f"the stack holds no frame (shape {arr.shape})")
+    return arr, key
+
+
+def _npz_array(p: Path, npz_key: str | None) -> tuple[Any, str]:
+    """The chosen array of a .npz file, loaded, and its name."""
+    try:
+        # numpy leaves a file it opened itself open when the zip turns out damaged
+        with p.open("rb") as fh, np.load(fh, allow_pickle=False) as npz:
+            keys = list(npz.files)
+            if npz_key is None:
+                if len(keys) != 1:
+                    what = "no array" if not keys else f"{len(keys)} arrays ({', '.join(keys)})"
+                    choose = "" if not keys else "; choose one with --npz-key"
+                    raise DepthImportError(p, f"holds {what}{choose}")
+                key = keys[0]
+            elif npz_key not in keys:
+                raise DepthImportError(
+                    p, f"holds no array {npz_key!r} (arrays: {', '.join(keys) or 'none'})"
+                )
+            else:
+                key = npz_key
+            return npz[key], key
+    except _NUMPY_READ_ERRORS as exc:
+        raise DepthImportError(p, f"unreadable .npz file ({_one_line(exc)})") from exc
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return text if len(text) <= 200 else text[:197] + "..."
+
+
+def _stack_frame_m(
+    path: Path, raw: NDArray[Any], units: NpyUnits, *, frame: int | None
+) -> Float32Array:
+    """A stack frame (or background) as float32 metres, after checking its values.
+
+    Raises
+    ------
+    DepthImportError
+        A value that is NaN or infinite, negative, above :data:`MAX_STACK_DEPTH_M` in
+        metres or above :data:`MAX_ABS_VALUE` metres in millimetres.
+    """
+
+    def where(mask: NDArray[np.bool_]) -> tuple[int, int, float]:
+        v, u = (int(i) for i in np.argwhere(mask)[0])
+        return u, v, float(raw[v, u])
+
+    if raw.dtype.kind == "f":
+        bad = ~np.isfinite(raw)
+        if bad.any():
+            u, v, x = where(bad)
+            raise DepthImportError(
+                path,
+                f"depth {x} at pixel (u={u}, v={v}) is not a finite number (0 is no return)",
+                frame=frame,
+            )
+    neg = raw < 0
+    if neg.any():
+        u, v, x = where(neg)
+        raise DepthImportError(
+            path, f"negative depth {x:g} {units} at pixel (u={u}, v={v})", frame=frame
+        )
+    limit = MAX_STACK_DEPTH_M if units == "m" else MAX_ABS_VALUE * 1000.0
+    over = raw > limit
+    if over.any():
+        u, v, x = where(over)
+        why = (
+            f"more than {MAX_STACK_DEPTH_M:g} m: is the stack in millimetres (--npy-units mm)?"
+            if units == "m"
+            else f"more than {MAX_ABS_VALUE:g} m, the most a sequence holds"
+        )
+        raise DepthImportError(
+            path, f"depth {x:g} {units} at pixel (u={u}, v={v}) is {why}", frame=frame
+        )
+    if units == "m":
+        return raw.astype(np.float32)
+    out: Float32Array = (raw.astype(np.float64) / 1000.0).astype(np.float32)
+    return out
+
+
+# --------------------------------------------------------------------------- frame sources
+
+
+def detect_layout(source: str | Path) -> Layout:
+    """The layout of an import input.
+
+    Returns
+    -------
+    {"png", "tum", "npy"}
+        ``"tum"`` for a folder holding ``depth.txt``, ``"png"`` for another folder,
+        ``"npy"`` for a file named ``*.npy`` or ``*.npz``.
+
+    Raises
+    ------
+    DepthImportError
+        No such file or folder, or a file of another kind.
+    """
+    p = Path(source)
+    if p.is_dir():
+        return "tum" if (p / TUM_DEPTH_LIST).exists() else "png"
+    if not p.exists():
+        raise DepthImportError(p, "no such file or folder")
+    if p.suffix.lower() in (".npy", ".npz"):
+        return "npy"
+    raise DepthImportError(
+        p,
+        "not a folder of depth frames nor a .npy/.npz stack (a stack of another name needs "
+        "the npy layout, --layout npy)",
+    )
+
+
+class FrameSource(abc.ABC):
+    """The depth frames of an import input, as float32 metres, whatever its layout.
+
+    Made by :func:`open_frame_source`, which has checked the listing (a PNG folder's
+    files, ``depth.txt``, a stack's shape and dtype).  :meth:`check` then checks what
+    needs the camera without reading the frames' values; :meth:`stream_m` gives every
+    frame once, in order, checking it as it is read, and :meth:`record` says afterwards
+    what was read (with its hash) for the provenance.
+
+    Attributes
+    ----------
+    layout : {"png", "tum", "npy"}
+    path : Path
+        The folder or the stack file.
+    source_frame : (F,) int64
+        Each frame's number in its source (what a marker CSV's ``frame`` names).
+    frame_times_s : (F,) float64 or None
+        Frame times, seconds from the first frame, when the source has them (TUM);
+        ``None``: ``k / fps``.
+    fps : float or None
+        The frame rate the source's timestamps give (their median interval), if any.
+    units_per_metre : float
+        Units of the stored values per metre (for the import settings).
+    """
+
+    layout: Layout
+    path: Path
+    source_frame: NDArray[np.int64]
+    frame_times_s: FloatArray | None = None
+    fps: float | None = None
+    units_per_metre: float
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames F."""
+        return int(self.source_frame.shape[0])
+
+    @abc.abstractmethod
+    def check(self, camera: Camera, intrinsics: Path) -> None:
+        """Check the frames' size (and kind) against the camera, before anything is read.
+
+        Raises
+        ------
+        DepthImportError
+            Naming the frame file (and frame) and the intrinsics file.
+        """
+
+    @abc.abstractmethod
+    def frame_m(self, k: int) -> Float32Array:
+        """Frame ``k`` (0-based), (H, W) float32 metres, checked (not hashed)."""
+
+    def stream_m(self) -> Iterator[Float32Array]:
+        """Every frame once, in order, (H, W) float32 metres, checked as it is read."""
+        for k in range(self.n_frames):
+            yield self.frame_m(k)
+
+    def finish(self) -> None:
+        """Checks of the whole stream, once :meth:`stream_m` is exhausted (none here)."""
+        return None
+
+    @abc.abstractmethod
+    def background_m(self, path: Path, camera: Camera, intrinsics: Path) -> Float32Array:
+        """A background file in this layout, (H, W) float32 metres."""
+
+    @abc.abstractmethod
+    def record(self) -> dict[str, object]:
+        """What was read, for the provenance (after :meth:`stream_m`)."""
+
+    def inputs(self) -> list[Path]:
+        """Files of the input the provenance hashes as a whole (not frame by frame)."""
+        return []
+
+    @abc.abstractmethod
+    def settings(self) -> dict[str, object]:
+        """The layout's part of the import settings."""
+
+
+class _PngFrames(FrameSource):
+    """16-bit PNG frame files: a PNG folder's, or those a TUM ``depth.txt`` lists."""
+
+    def __init__(
+        self,
+        layout: Layout,
+        path: Path,
+        files: list[Path],
+        names: list[str],
+        source_frame: NDArray[np.int64],
+        units_per_metre: float,
+    ) -> None:
+        self.layout = layout
+        self.path = path
+        self.files = files
+        self.names = names  # as messages and the hash name them
+        self.source_frame = source_frame
+        self.units_per_metre = units_per_metre
+        self._sha256: str | None = None
+
+    @contextmanager
+    def _at(self, k: int) -> Iterator[None]:
+        """A TUM frame's errors say which frame (a PNG folder's file names say it)."""
+        try:
+            yield
+        except DepthImportError as exc:
+            if self.layout != "tum" or exc.frame is not None or exc.line is not None:
+                raise
+            raise DepthImportError(exc.path, exc.reason, frame=int(self.source_frame[k])) from exc
+
+    def check(self, camera: Camera, intrinsics: Path) -> None:
+        first: tuple[int, int, int, str] | None = None
+        for k, f in enumerate(self.files):
+            with self._at(k):
+                header = png_header(f)
+                _require_16bit_gray(f, header, self.units_per_metre)
+                if first is None:
+                    _check_frame_size(f, header[:2], camera, intrinsics)
+                    first = header
+                elif header[:2] != first[:2]:
+                    raise DepthImportError(
+                        f,
+                        f"frame size {header[0]}x{header[1]} differs from {first[0]}x{first[1]} "
+                        f"of {self.names[0]}",
+                    )
+
+    def frame_m(self, k: int) -> Float32Array:
+        with self._at(k):
+            raw = _decode_png(self.files[k], _read_bytes(self.files[k]), self.units_per_metre)
+        return _to_metres(raw, self.units_per_metre)
+
+    def stream_m(self) -> Iterator[Float32Array]:
+        digest = hashlib.sha256()
+        for k, f in enumerate(self.files):
+            with self._at(k):
+                data = _read_bytes(f)
+                digest.update(f"{self.names[k]} {hashlib.sha256(data).hexdigest()}\n".encode())
+                raw = _decode_png(f, data, self.units_per_metre)
+            yield _to_metres(raw, self.units_per_metre)
+        self._sha256 = digest.hexdigest()
+
+    def background_m(self, path: Path, camera: Camera, intrinsics: Path) -> Float32Array:
+        header = png_header(path)
+        _require_16bit_gray(path, header, self.units_per_metre)
+        _check_frame_size(path, header[:2], camera, intrinsics)
+        return _to_metres(read_depth_png(path), self.units_per_metre)
+
+    def record(self) -> dict[str, object]:
+        name = "file name as listed in depth.txt" if self.layout == "tum" else "file name"
+        rec: dict[str, object] = {
+            "folder": str(self.path),
+            "count": self.n_frames,
+            "first": self.names[0],
+            "last": self.names[-1],
+            "sha256": self._sha256,
+            "sha256_of": f"the lines '<{name}> <sha256 of the file>\\n' in frame order",
+        }
+        if self.layout == "tum":
+            rec["list"] = TUM_DEPTH_LIST
+        return rec
+
+    def inputs(self) -> list[Path]:
+        return [self.path / TUM_DEPTH_LIST] if self.layout == "tum" else []
+
+    def settings(self) -> dict[str, object]:
+        out: dict[str, object] = {"depth_units_per_metre": self.units_per_metre}
+        if self.layout == "tum":
+            out["depth_list"] = TUM_DEPTH_LIST
+        return out
+
+
+class _TumFrames(_PngFrames):
+    """The frames of a TUM RGB-D folder: a PNG list with timestamps."""
+
+    def __init__(self, path: Path, listed: list[TumFrame], units_per_metre: float) -> None:
+        super().__init__(
+            "tum",
+            path,
+            [f.path for f in listed],
+            [f.name for f in listed],
+            np.arange(len(listed), dtype=np.int64),
+            units_per_metre,
+        )
+        self.frame_times_s, self.fps = _tum_times(path / TUM_DEPTH_LIST, listed)
+        self.first_timestamp_s = listed[0].timestamp_s
+
+    def settings(self) -> dict[str, object]:
+        return {**super().settings(), "first_timestamp_s": self.first_timestamp_s}
+
+
+class _NpyFrames(FrameSource):
+    """The frames of a (F, H, W) array of a .npy (memory-mapped) or .npz file."""
+
+    def __init__(self, path: Path, array: NDArray[Any], key: str | None, units: NpyUnits):
+        self.layout = "npy"
+        self.path = path
+        self.array = array
+        self.key = key
+        self.units: NpyUnits = units
+        self.units_per_metre = 1.0 if units == "m" else 1000.0
+        self.source_frame = np.arange(array.shape[0], dtype=np.int64)
+        self._largest = 0.0
+
+    def check(self, camera: Camera, intrinsics: Path) -> None:
+        h, w = int(self.array.shape[1]), int(self.array.shape[2])
+        swapped = (h, w) == (camera.width, camera.height)
+        hint = " (is the stack (F, W, H)? it must be (F, H, W))" if swapped else ""
+        _check_frame_size(self.path, (w, h), camera, intrinsics, hint)
+
+    def frame_m(self, k: int) -> Float32Array:
+        return _stack_frame_m(self.path, np.asarray(self.array[k]), self.units, frame=k)
+
+    def stream_m(self) -> Iterator[Float32Array]:
+        for k in range(self.n_frames):
+            raw = np.asarray(self.array[k])
+            out = _stack_frame_m(self.path, raw, self.units, frame=k)
+            if raw.size:
+                self._largest = max(self._largest, float(raw.max()))
+            yield out
+
+    def finish(self) -> None:
+        if self.units == "mm" and 0 < self._largest <= MIN_STACK_MAX_MM:
+            raise DepthImportError(
+                self.path,
+                f"the largest depth of the stack is {self._largest:g} mm: is it in metres "
+                "(--npy-units m)?",
+            )
+
+    def background_m(self, path: Path, camera: Camera, intrinsics: Path) -> Float32Array:
+        problem = not_a_file(path, "background file")
+        if problem:
+            raise DepthImportError(path, problem)
+        try:
+            with path.open("rb") as fh:
+                is_npy = fh.read(6) == _NPY_MAGIC
+            arr = np.load(path, allow_pickle=False) if is_npy else None
+        except _NUMPY_READ_ERRORS as exc:
+            raise DepthImportError(path, f"unreadable .npy file ({_one_line(exc)})") from exc
+        if not isinstance(arr, np.ndarray):
+            raise DepthImportError(
+                path, "the background of a NumPy stack must be a .npy file of shape (H, W)"
+            )
+        if arr.dtype.kind not in "iuf" or arr.ndim != 2:
+            raise DepthImportError(
+                path,
+                f"array of shape {arr.shape} and dtype {arr.dtype}: a background is (H, W) "
+                "integers or floats",
+            )
+        _check_frame_size(path, (int(arr.shape[1]), int(arr.shape[0])), camera, intrinsics)
+        return _stack_frame_m(path, arr, self.units, frame=None)
+
+    def record(self) -> dict[str, object]:
+        return {
+            "file": str(self.path),
+            "key": self.key,
+            "count": self.n_frames,
+            "shape": [int(n) for n in self.array.shape],
+            "dtype": str(self.array.dtype),
+            "sha256_of": "the file (inputs)",
+        }
+
+    def inputs(self) -> list[Path]:
+        return [self.path]
+
+    def settings(self) -> dict[str, object]:
+        return {
+            "npy_units": self.units,
+            "npz_key": self.key,
+            "depth_units_per_metre": self.units_per_metre,
+        }
+
+
+def open_frame_source(
+    source: str | Path, params: ImportParams, *, exclude: Path | None = None
+) -> FrameSource:
+    """The frames of an import input, its listing checked.
+
+    Parameters
+    ----------
+    source : str or Path
+        A PNG folder, a TUM RGB-D folder or a NumPy stack (module docstring).
+    params : ImportParams
+        ``layout`` (else :func:`detect_layout`), ``pattern`` (PNG folders),
+        ``depth_scale`` (PNG folders, TUM), ``npy_units`` and ``npz_key`` (stacks).
+    exclude : Path, optional
+        A file of a PNG folder that is not a frame (the background).
+
+    Raises
+    ------
+    DepthImportError
+        A bad listing (see :func:`find_depth_frames`, :func:`read_tum_depth_list`,
+        :func:`open_depth_stack`), an input that is not of the layout asked for, or a
+        setting of another layout.
+    """
+    src = Path(source)
+    layout = params.layout if params.layout is not None else detect_layout(src)
+    _check_layout_params(src, layout, params)
+    if layout == "npy":
+        if src.is_dir():
+            raise DepthImportError(src, "a folder, not a .npy/.npz stack")
+        arr, key = open_depth_stack(src, npz_key=params.npz_key)
+        return _NpyFrames(src, arr, key, cast(NpyUnits, params.npy_units))
+    if not src.is_dir():
+        raise DepthImportError(src, f"not a folder (the {layout} layout is a folder)")
+    if layout == "tum":
+        scale = params.depth_scale if params.depth_scale is not None else TUM_UNITS_PER_METRE
+        return _TumFrames(src, read_tum_depth_list(src), scale)
+    frames = find_depth_frames(src, params.pattern)
+    if exclude is not None:
+        frames = [f for f in frames if f.path.resolve() != exclude.resolve()]
+        if not frames:
+            raise DepthImportError(src, f"no files matching {params.pattern!r} but the background")
+    scale = params.depth_scale if params.depth_scale is not None else UNITS_PER_METRE
+    return _PngFrames(
+        "png",
+        src,
+        [f.path for f in frames],
+        [f.path.name for f in frames],
+        np.asarray([f.number for f in frames], dtype=np.int64),
+        scale,
+    )
+
+
+def _check_layout_params(src: Path, layout: Layout, params: ImportParams) -> None:
+    """Settings of another layout than the input's are errors, not ignored."""
+    what = {"png": "a PNG folder", "tum": "a TUM RGB-D folder", "npy": "a NumPy stack"}[layout]
+    if layout == "npy":
+        if params.npy_units is None:
+            raise DepthImportError(
+                src, "a NumPy stack needs the units of its values: --npy-units m or mm"
+            )
+        if params.depth_scale is not None:
+            raise DepthImportError(
+                src, "--depth-scale is for PNG frames; a NumPy stack's units are --npy-units"
+            )
+        return
+    if params.npy_units is not None or params.npz_key is not None:
+        flag = "--npy-units" if params.npy_units is not None else "--npz-key"
+        raise DepthImportError(src, f"{flag} is for NumPy stacks, and this is {what}")
+    if layout == "tum" and params.pattern != _DEFAULT_PATTERN:
+        raise DepthImportError(
+            src, f"--pattern is for PNG folders; {what} lists its frames in {TUM_DEPTH_LIST}"
+        )
+
+
 # --------------------------------------------------------------------------- import
 
 
 def _check_frame_size(
-    path: Path, header: tuple[int, int, int, str], camera: Camera, intrinsics: Path
+    path: Path, size: tuple[int, int], camera: Camera, intrinsics: Path, hint: str = ""
 ) -> None:
-    w, h = header[0], header[1]
+    """``size`` (width, height) is the camera's; else an error ending in ``hint``."""
+    w, h = size
     if (w, h) != (camera.width, camera.height):
         raise DepthImportError(
             path,
             f"frame size {w}x{h} does not match the intrinsics' {camera.width}x{camera.height} "
-            f"({intrinsics})",
+            f"({intrinsics}){hint}",
         )
 
 
-def import_depth_folder(
-    folder: str | Path,
+def import_depth(
+    source: str | Path,
     intrinsics_path: str | Path,
     out_path: str | Path,
     *,
@@ -668,24 +1455,32 @@ def import_depth_folder(
     command: str | None = None,
     progress: Progress | None = None,
 ) -> Sequence:
-    """Convert a folder of 16-bit PNG depth frames (millimetres) into a sequence file.
+    """Convert a recorded depth stream into a sequence file.
 
-    Every frame's header is checked before anything is written; the frames are then
-    decoded one at a time and streamed into the file (written atomically).
+    Everything that can be checked without the frames' values (the listing, every PNG
+    header, a stack's shape and dtype, the intrinsics, the markers, the background) is
+    checked before anything is written; the frames are then read one at a time, checked
+    and streamed into the file, which is written atomically: a frame found bad on the way
+    leaves no file.
 
     Parameters
     ----------
-    folder : str or Path
-        The folder of depth frames (see :func:`find_depth_frames`).
+    source : str or Path
+        A folder of 16-bit PNG frames (see :func:`find_depth_frames`), a TUM RGB-D folder
+        (see :func:`read_tum_depth_list`) or a ``.npy``/``.npz`` stack (see
+        :func:`open_depth_stack`); the layout is ``params.layout`` or detected
+        (:func:`detect_layout`).
     intrinsics_path : str or Path
         Camera intrinsics JSON (see :func:`read_intrinsics`).
     out_path : str or Path
         The sequence file to write (HDF5).
     background_path : str or Path, optional
-        A 16-bit PNG of the scene without the actor, same size as the frames.  Without
+        The scene without the actor, in the input's layout: a 16-bit PNG of the frames'
+        scale (PNG folder, TUM), or a (H, W) ``.npy`` array in the stack's units.  Without
         it, the per-pixel maximum over the first ``params.background_frames`` frames.
     markers_path : str or Path, optional
-        Marker CSV (see :func:`read_marker_csv`); gives ground-truth markers.
+        Marker CSV (see :func:`read_marker_csv`); gives ground-truth markers.  Its
+        ``frame`` column names the frames' ``source_frame``.
     params : ImportParams, optional
         Import settings (defaults when ``None``).
     command : str, optional
@@ -701,36 +1496,43 @@ def import_depth_folder(
     Raises
     ------
     DepthImportError
-        A bad frame, background, intrinsics or marker file; the message names the file.
+        A bad input (frames, listing, stack, background, intrinsics or marker file), or a
+        setting of another layout; one line naming the file, the line or frame, and what
+        is wrong.
     """
     prm = params if params is not None else ImportParams()
-    root = Path(folder)
+    src = Path(source)
     intr = Path(intrinsics_path)
-    camera = read_intrinsics(intr, fps=prm.fps, depth_kind=prm.depth_kind)
-    frames = find_depth_frames(root, prm.pattern)
     bg_file = Path(background_path) if background_path is not None else None
-    if bg_file is not None:
-        frames = [f for f in frames if f.path.resolve() != bg_file.resolve()]
-        if not frames:
-            raise DepthImportError(root, f"no files matching {prm.pattern!r} but the background")
-    _check_frame_headers(frames, camera, intr)
-    numbers = [f.number for f in frames]
+    frames = open_frame_source(src, prm, exclude=bg_file)
+    default_fps = frames.fps if frames.fps is not None else DEFAULT_FPS
+    camera = read_intrinsics(intr, fps=prm.fps, depth_kind=prm.depth_kind, default_fps=default_fps)
+    frames.check(camera, intr)
+    numbers = frames.source_frame.tolist()
     markers = read_marker_csv(markers_path, numbers) if markers_path is not None else None
     background, n_bg = _background(bg_file, frames, prm, camera, intr)
-    name = prm.name if prm.name is not None else (root.resolve().name or "sequence")
+    default_name = src.resolve().stem if frames.layout == "npy" else src.resolve().name
+    name = prm.name if prm.name is not None else (default_name or "sequence")
+    if name_problem(name) is not None:  # e.g. a stack named ".npy"
+        name = "sequence"
     settings = _import_settings(
-        root, intr, bg_file, n_bg, markers_path, camera=camera, name=name, params=prm
+        frames, intr, bg_file, n_bg, markers_path, camera=camera, name=name, params=prm
     )
     inputs = [intr, *([bg_file] if bg_file is not None else [])]
     if markers_path is not None:
         inputs.append(Path(markers_path))
-    header_seq = _header(name, camera, background, root, numbers, settings, markers)
+    inputs.extend(frames.inputs())
+    header_seq = _header(name, camera, background, frames, settings, markers)
+    n = frames.n_frames
     # the frames are hashed as they are read, and the provenance (which records the
     # hashes) is set once all frames are in
     with SequenceWriter(out_path, header_seq) as writer:
-        frames_record = _write_frames(writer, frames, root, progress)
+        for k, depth_m in enumerate(frames.stream_m()):
+            writer.write_depth(k, depth_m)
+            report(progress, "import depth frames", k + 1, n)
+        frames.finish()
         prov = make_provenance(
-            command=command, config=settings, inputs=inputs, extra={"frames": frames_record}
+            command=command, config=settings, inputs=inputs, extra={"frames": frames.record()}
         )
         writer.set_provenance(prov)
     return replace(header_seq, provenance=prov)
@@ -739,21 +1541,23 @@ def import_depth_folder(
 def _header(
     name: str,
     camera: Camera,
-    background: NDArray[np.float32],
-    root: Path,
-    numbers: list[int],
+    background: Float32Array,
+    frames: FrameSource,
     settings: dict[str, object],
     markers: MarkerTrack | None,
 ) -> Sequence:
     """The imported sequence without its frames and provenance."""
+    times = frames.frame_times_s
+    if times is None:
+        times = np.arange(frames.n_frames, dtype=np.float64) / camera.fps
     return Sequence(
         name=name,
         camera=camera,
         depth_m=None,
         background_m=background,
-        frame_times_s=np.arange(len(numbers), dtype=np.float64) / camera.fps,
-        source_files=(str(root),),
-        source_frame=np.asarray(numbers, dtype=np.int64),
+        frame_times_s=times,
+        source_files=(str(frames.path),),
+        source_frame=frames.source_frame,
         origin="imported",
         synth_config=settings,
         provenance={},  # set once the frames are read and hashed
@@ -764,45 +1568,26 @@ def _header(
     )
 
 
-def _check_frame_headers(frames: list[FrameFile], camera: Camera, intrinsics: Path) -> None:
-    """Every frame a 16-bit grayscale PNG, the first of the intrinsics' size, all alike."""
-    first: tuple[int, int, int, str] | None = None
-    for f in frames:
-        header = png_header(f.path)
-        _require_16bit_gray(f.path, header)
-        if first is None:
-            _check_frame_size(f.path, header, camera, intrinsics)
-            first = header
-        elif header[:2] != first[:2]:
-            raise DepthImportError(
-                f.path,
-                f"frame size {header[0]}x{header[1]} differs from {first[0]}x{first[1]} of "
-                f"{frames[0].path.name}",
-            )
-
-
 def _background(
     bg_file: Path | None,
-    frames: list[FrameFile],
+    frames: FrameSource,
     prm: ImportParams,
     camera: Camera,
     intrinsics: Path,
-) -> tuple[NDArray[np.float32], int | None]:
+) -> tuple[Float32Array, int | None]:
     """The background, metres, and the number of frames it is the maximum of (or None)."""
     if bg_file is not None:
-        header = png_header(bg_file)
-        _require_16bit_gray(bg_file, header)
-        _check_frame_size(bg_file, header, camera, intrinsics)
-        return _to_metres(read_depth_png(bg_file)), None
-    n_bg = min(prm.background_frames, len(frames))
-    bg_raw = np.zeros(camera.shape, dtype=np.uint16)
-    for f in frames[:n_bg]:
-        np.maximum(bg_raw, read_depth_png(f.path), out=bg_raw)
-    return _to_metres(bg_raw), n_bg
+        return frames.background_m(bg_file, camera, intrinsics), None
+    # the maximum of the metres is the metres of the maximum: the conversion is monotone
+    n_bg = min(prm.background_frames, frames.n_frames)
+    bg = np.zeros(camera.shape, dtype=np.float32)
+    for k in range(n_bg):
+        np.maximum(bg, frames.frame_m(k), out=bg)
+    return bg, n_bg
 
 
 def _import_settings(
-    root: Path,
+    frames: FrameSource,
     intrinsics: Path,
     bg_file: Path | None,
     n_bg: int | None,
@@ -815,8 +1600,10 @@ def _import_settings(
     """The import settings, resolved (stored as the sequence's ``synth_config``)."""
     return {
         "importer": "posetrack import",
-        "folder": str(root),
-        "pattern": params.pattern,
+        "layout": frames.layout,
+        "source": str(frames.path),
+        **({"pattern": params.pattern} if frames.layout == "png" else {}),
+        **frames.settings(),
         "intrinsics": str(intrinsics),
         "background": (
             {"method": "file", "file": str(bg_file)}
@@ -824,32 +1611,11 @@ def _import_settings(
             else {"method": "per-pixel maximum of the first frames", "frames": n_bg}
         ),
         "markers": None if markers_path is None else str(markers_path),
-        "depth_units_per_metre": UNITS_PER_METRE,
         "fps": camera.fps,
+        "frame_times": "timestamps" if frames.frame_times_s is not None else "k / fps",
         "depth_kind": camera.depth_kind,
         "name": name,
         "params": asdict(params),
-    }
-
-
-def _write_frames(
-    writer: SequenceWriter, frames: list[FrameFile], root: Path, progress: Progress | None
-) -> dict[str, object]:
-    """Decode and write every frame; the provenance's record of them (with their hash)."""
-    digest = hashlib.sha256()
-    n = len(frames)
-    for k, f in enumerate(frames):
-        data = _read_bytes(f.path)
-        digest.update(f"{f.path.name} {hashlib.sha256(data).hexdigest()}\n".encode())
-        writer.write_depth(k, _to_metres(_decode_png(f.path, data)))
-        report(progress, "import depth frames", k + 1, n)
-    return {
-        "folder": str(root),
-        "count": n,
-        "first": frames[0].path.name,
-        "last": frames[-1].path.name,
-        "sha256": digest.hexdigest(),
-        "sha256_of": "the lines '<file name> <sha256 of the file>\\n' in frame order",
     }
 
 

@@ -1,7 +1,10 @@
-"""``posetrack datasets fetch cmu`` against a local HTTP server on 127.0.0.1 (no network)."""
+"""``posetrack datasets fetch cmu`` against a local HTTP server on 127.0.0.1 (no network), and
+its progress: each file's bytes and the files overall."""
 
 from __future__ import annotations
 
+import io
+import itertools
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -10,9 +13,10 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner, Result
+from posetrack_cli.datasets import FetchProgress
 from posetrack_cli.main import cli
 
-from posetrack.datasets_fetch import CMU_FILES, FetchError, cmu_plan, fetch_cmu
+from posetrack.datasets_fetch import CMU_FILES, OVERALL_STAGE, FetchError, cmu_plan, fetch_cmu
 from posetrack.mocap.amc import read_amc
 from posetrack.mocap.asf import read_asf
 
@@ -215,3 +219,144 @@ def test_missing_file_on_server(server: tuple[ServerState, str], tmp_path: Path)
     with pytest.raises(FetchError, match=r"01\.asf.*HTTP 404"):
         fetch_cmu(tmp_path, base_url=url, subjects=["01"], backoff_s=0.0)
     assert not any(p.is_file() for p in tmp_path.rglob("*"))
+
+
+# --------------------------------------------------------------------------- progress
+
+
+def test_progress_counts_each_files_bytes_and_the_files_overall(
+    server: tuple[ServerState, str],
+    test_data: Path,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from posetrack import datasets_fetch
+
+    state, url = server
+    _serve_subjects(state, test_data, ["07", "16"])
+    monkeypatch.setattr(datasets_fetch, "_CHUNK", 100)  # several reports per file
+    calls: list[tuple[str, int, int]] = []
+    rep = fetch_cmu(
+        tmp_path, base_url=url, subjects=["07", "16"], progress=lambda *c: calls.append(c)
+    )
+    sizes = {
+        "train/07/07.asf": 749,
+        "train/07/07_05.amc": 114,
+        "heldout/16/16.asf": 749,
+        "heldout/16/16_15.amc": 114,
+    }
+    assert sizes["train/07/07.asf"] == len((test_data / "mocap" / "chain.asf").read_bytes())
+    assert sizes["train/07/07_05.amc"] == len((test_data / "mocap" / "chain.amc").read_bytes())
+    per_file: dict[str, list[tuple[int, int]]] = {}
+    for stage, done, total in calls:
+        if stage != OVERALL_STAGE:
+            per_file.setdefault(stage, []).append((done, total))
+    assert list(per_file) == list(sizes)  # in the order of the plan
+    for label, reports in per_file.items():
+        size = sizes[label]
+        done = [d for d, _ in reports]
+        steps = [b - a for a, b in itertools.pairwise([0, *done])]
+        # from 0, in chunks of at most 100 bytes that add up to the file's size
+        assert done[0] == 0 and all(0 < s <= 100 for s in steps[1:]), (label, done)
+        assert sum(steps) == size and done[-1] == size
+        assert len(reports) == 1 + -(-size // 100)  # 749 bytes: 0, then 8 chunks
+        assert {t for _, t in reports} == {size}
+    assert sum(sizes.values()) == rep.bytes_downloaded == 1726
+    overall = [(d, t) for s, d, t in calls if s == OVERALL_STAGE]
+    assert overall == [(0, 4), (1, 4), (2, 4), (3, 4), (4, 4)]
+    # each file's last byte is reported before the overall count moves past it
+    first_done = calls.index(("train/07/07.asf", 749, 749))
+    assert calls.index((OVERALL_STAGE, 1, 4)) > first_done
+
+    # a second run skips every file: the overall count alone reaches the total
+    calls.clear()
+    rep = fetch_cmu(
+        tmp_path, base_url=url, subjects=["07", "16"], progress=lambda *c: calls.append(c)
+    )
+    assert len(rep.skipped) == 4
+    assert calls == [(OVERALL_STAGE, k, 4) for k in range(5)]
+
+
+def test_progress_restarts_a_files_count_when_its_transfer_restarts(
+    server: tuple[ServerState, str], test_data: Path, tmp_path: Path
+) -> None:
+    state, url = server
+    state.ranges = False  # the server cannot resume: the transfer starts again
+    _serve_subjects(state, test_data, ["09"])
+    state.drops["/subjects/09/09_06.amc"] = 1
+    calls: list[tuple[str, int, int]] = []
+    fetch_cmu(
+        tmp_path,
+        base_url=url,
+        subjects=["09"],
+        backoff_s=0.0,
+        progress=lambda *c: calls.append(c),
+    )
+    amc = [(d, t) for s, d, t in calls if s == "train/09/09_06.amc"]
+    # half of the 114 bytes (the cut), then from 0 again to the whole file
+    assert amc == [(0, 114), (57, 114), (0, 114), (114, 114)]
+
+
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_fetch_progress_draws_the_overall_and_the_files_bar() -> None:
+    term = _Terminal()
+    bar = FetchProgress(file=term)
+    bar(OVERALL_STAGE, 0, 28)
+    assert bar.line() == "[----------]  0/28 files"
+    bar("heldout/141/141_04.amc", 0, 2000)
+    bar("heldout/141/141_04.amc", 500, 2000)
+    long = bar.line()
+    assert long == "[----------]  0/28 files | heldout/141/141_04.amc [##--------]  25% of 2.0 kB"
+    assert len(long) < 80  # the longest label fits an 80-column terminal
+    bar(OVERALL_STAGE, 14, 28)
+    assert bar.line() == "[#####-----] 14/28 files"
+    bar("train/01/01_01.amc", 1500, 0)  # the server said no length: no bar
+    unknown = bar.line()
+    assert unknown == "[#####-----] 14/28 files | train/01/01_01.amc 1.5 kB"
+    bar(OVERALL_STAGE, 28, 28)
+    bar.close()
+    drawn = term.getvalue()
+    assert drawn.count("\r") == 6
+    # a shorter line blanks out the rest of the longer one before it; close ends the line
+    short = "[#####-----] 14/28 files"
+    assert f"\r{short}{' ' * (len(long) - len(short))}\r" in drawn
+    last = "[##########] 28/28 files"
+    assert drawn.endswith(f"\r{last}{' ' * (len(unknown) - len(last))}\n")
+
+
+def test_fetch_progress_in_a_log_is_one_line_per_file_downloaded() -> None:
+    log = io.StringIO()
+    with FetchProgress(file=log) as bar:
+        bar(OVERALL_STAGE, 0, 3)
+        bar(OVERALL_STAGE, 1, 3)  # present already: no line
+        bar("train/01/01_01.amc", 0, 27100)
+        bar("train/01/01_01.amc", 27100, 27100)
+        bar(OVERALL_STAGE, 2, 3)
+        bar("train/07/07.asf", 749, 749)
+        bar(OVERALL_STAGE, 3, 3)
+    assert log.getvalue() == "[2/3] train/01/01_01.amc 27.1 kB\n[3/3] train/07/07.asf 749 B\n"
+    quiet = io.StringIO()
+    off = FetchProgress(enabled=False, file=quiet)
+    off(OVERALL_STAGE, 0, 1)
+    off("x", 1, 1)
+    off.close()
+    assert quiet.getvalue() == ""
+
+
+def test_cli_fetch_shows_progress_on_stderr(
+    server: tuple[ServerState, str], test_data: Path, tmp_path: Path, runner: CliRunner
+) -> None:
+    state, url = server
+    _serve_subjects(state, test_data, ["07"])
+    args = ["datasets", "fetch", "cmu", "--to", str(tmp_path), "--base-url", url]
+    r = runner.invoke(cli, [*args, "--subjects", "07", "--retry-wait", "0"])
+    assert r.exit_code == 0, r.output
+    assert r.stderr.splitlines() == [
+        "[1/2] train/07/07.asf 749 B",
+        "[2/2] train/07/07_05.amc 114 B",
+    ]
+    assert r.stdout.strip().endswith("2 files downloaded (863 bytes), 0 already present")

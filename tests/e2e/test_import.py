@@ -17,7 +17,7 @@ from posetrack.io.depth_import import (
     DepthImportError,
     ImportParams,
     find_depth_frames,
-    import_depth_folder,
+    import_depth,
     read_depth_png,
     read_intrinsics,
     read_marker_csv,
@@ -65,7 +65,7 @@ def test_millimetres_to_metres_is_correctly_rounded(tmp_path: Path) -> None:
     folder = tmp_path / "f"
     raw = _frames(folder, n=2)
     out = tmp_path / "s.h5"
-    import_depth_folder(folder, _intrinsics(tmp_path / "cam.json"), out)
+    import_depth(folder, _intrinsics(tmp_path / "cam.json"), out)
     seq = read_sequence(out)
     assert seq.depth_m is not None and seq.depth_m.dtype == np.float32
     assert seq.depth_m[0, 1, 1] == np.float32(1.234)
@@ -114,7 +114,7 @@ def test_import_with_background_and_markers(tmp_path: Path) -> None:
     )
     out = tmp_path / "seq.h5"
     calls: list[tuple[str, int, int]] = []
-    header = import_depth_folder(
+    header = import_depth(
         folder,
         _intrinsics(tmp_path / "cam.json", fps=15, depth_kind="radial"),
         out,
@@ -157,7 +157,7 @@ def test_background_is_the_maximum_of_the_first_frames(tmp_path: Path) -> None:
     folder = tmp_path / "rec"
     raw = _frames(folder, n=4)
     out = tmp_path / "seq.h5"
-    import_depth_folder(
+    import_depth(
         folder, _intrinsics(tmp_path / "c.json"), out, params=ImportParams(background_frames=2)
     )
     seq = read_sequence(out, load_depth=False)
@@ -249,9 +249,7 @@ def test_png_errors(tmp_path: Path) -> None:
 
 def _import_error(tmp_path: Path, **kw: Any) -> str:
     with pytest.raises(DepthImportError) as ei:
-        import_depth_folder(
-            tmp_path / "rec", _intrinsics(tmp_path / "cam.json"), tmp_path / "s.h5", **kw
-        )
+        import_depth(tmp_path / "rec", _intrinsics(tmp_path / "cam.json"), tmp_path / "s.h5", **kw)
     assert not (tmp_path / "s.h5").exists()
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".s.h5")] == []
     msg = str(ei.value)
@@ -277,7 +275,7 @@ def test_folder_errors(tmp_path: Path) -> None:
 def test_frame_size_must_match_intrinsics(tmp_path: Path) -> None:
     _frames(tmp_path / "rec", n=2)
     with pytest.raises(DepthImportError, match=r"depth_1\.png: frame size 8x6 does not match"):
-        import_depth_folder(
+        import_depth(
             tmp_path / "rec", _intrinsics(tmp_path / "c.json", width=16), tmp_path / "s.h5"
         )
 
