@@ -3,7 +3,10 @@ PY      ?= python3
 VENV    ?= .venv
 BIN     := $(VENV)/bin
 DATA    ?= $(if $(POSETRACK_DATA),$(POSETRACK_DATA),../shared/datasets)
+# output folder of `make demo` (results/demo) and of `make demo-quick` (results/demo-quick);
+# OUT=DIR on the command line (or in the environment) is the folder of either, as given
 OUT     ?= results/demo
+QUICK_OUT = $(if $(filter file,$(origin OUT)),results/demo-quick,$(OUT))
 # worker processes of the demo (empty: one per core)
 JOBS    ?=
 
@@ -30,14 +33,14 @@ bench: install  ## benchmarks, figures in results/bench/*.json (parallel.json: -
 bench-accuracy: install  ## tracking accuracy, standard suite, seeds 0-2, three modes (results/bench/accuracy.json)
 	POSETRACK_DATA=$(DATA) $(BIN)/python benchmarks/accuracy.py --out results/bench
 
-demo: install  ## the main job end to end: database, standard suite, tracking (3 modes), report
+demo: install  ## the main job end to end: database, standard suite, tracking (3 modes), report (in OUT, default results/demo)
 	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) JOBS=$(JOBS) bash scripts/demo.sh
 
-demo-quick: install  ## the same on the quick suite (CI)
-	BIN=$(BIN) OUT=$(OUT)-quick DATA=$(DATA) JOBS=$(JOBS) SUITE=quick bash scripts/demo.sh
+demo-quick: install  ## the same on the quick suite (CI), in OUT (default results/demo-quick)
+	BIN=$(BIN) OUT=$(QUICK_OUT) DATA=$(DATA) JOBS=$(JOBS) SUITE=quick bash scripts/demo.sh
 
 baseline: demo-quick  ## refresh the committed baseline report of the quick suite
-	mkdir -p results/baseline && cp $(OUT)-quick/report/report.json results/baseline/report.json
+	mkdir -p results/baseline && cp $(QUICK_OUT)/report/report.json results/baseline/report.json
 
 fetch-cmu: install  ## download the CMU ASF/AMC files of the standard suite into $(DATA)/cmu-mocap
 	$(BIN)/posetrack datasets fetch cmu --to $(DATA)

@@ -47,7 +47,17 @@ def bench_extrema(
     resolution: str,
     config: Config,
 ) -> None:
-    """Measure the incremental and the restart Dijkstra per extremum on SEQUENCE frames."""
+    """Measure the Dijkstra cost of the geodesic extrema.
+
+    Measures the incremental and the restart Dijkstra per extremum (nodes visited and
+    time) on frames of SEQUENCE, for the Fig. 3 plot of `posetrack evaluate --extrema`.
+
+    Examples:
+
+    \b
+      posetrack bench-extrema sequences/walk_sr4000.h5 --out extrema.json
+      posetrack bench-extrema sequences/wave_sr4000.h5 --out wave.json --frames 5
+    """
     check_output_path(out_path)
     params = config_with_flags(config).tracker_params  # --resolution over the file
     conf = {"tracker": params.as_record()}

@@ -52,11 +52,19 @@ def build_db(
     config: Config,
     quiet: bool,
 ) -> None:
-    """Build a pose database from motion capture (ASF/AMC, BVH): files or folders.
+    """Build a pose database from motion capture files.
 
-    Poses are normalised (root at the origin, heading removed), joined by their
-    left-right mirror images (unless --no-mirror), selected greedily so that no two are
-    closer than the threshold, and their end-effector features stored.
+    PATHS are ASF/AMC or BVH files, or folders of them.  Poses are normalised (root at
+    the origin, heading removed), joined by their left-right mirror images (unless
+    --no-mirror), selected greedily so that no two are closer than the threshold, and
+    their end-effector features stored.
+
+    Examples:
+
+    \b
+      posetrack build-db motions/ --out db.h5
+      posetrack build-db ../shared/datasets/cmu-mocap/train --out db.h5 -q
+      posetrack build-db motions/walk.bvh --out db.h5 --threshold-m 0.03
     """
     check_output_path(out_path)  # before the minutes of work, not after
     cfg = config_with_flags(config)  # --threshold-m, --frame-step, --mirror over the file
@@ -105,11 +113,19 @@ def db_info(
     config: Config,
     quiet: bool,
 ) -> None:
-    """Summarise a pose database, including the smallest distance between two poses.
+    """Summarise a pose database and its coverage of motions.
 
-    With --coverage MOTION...: per motion, the distribution of the distance from each
-    frame (fitted with the [ik] parameters of --config, normalised like the database's
-    poses) to its nearest database pose, by exact exhaustive search.
+    The summary includes the smallest distance between two poses.  With --coverage
+    MOTION...: per motion, the distribution of the distance from each frame (fitted with
+    the [ik] parameters of --config, normalised like the database's poses) to its
+    nearest database pose, by exact exhaustive search.
+
+    Examples:
+
+    \b
+      posetrack db-info db.h5
+      posetrack db-info db.h5 --json
+      posetrack db-info db.h5 --coverage motions/walk.bvh motions/wave.bvh
     """
     if motions and not coverage:
         raise click.UsageError("motion files given without --coverage")

@@ -50,11 +50,18 @@ def compare(
     tolerance_tracked_pct: float,
     markdown_path: Path | None,
 ) -> None:
-    """Compare reports BASELINE and NEW of `posetrack evaluate` (report.json or its folder).
+    """Compare two evaluation reports; exit 1 on a regression.
 
+    BASELINE and NEW are reports of `posetrack evaluate` (report.json or its folder).
     Exits 1 when NEW regresses beyond a tolerance, 0 otherwise (2 on bad input, such as
     a file that is not a posetrack report of a known schema_version).  A sequence present
     in one report only is listed with a warning, not counted as a regression.
+
+    Examples:
+
+    \b
+      posetrack compare results/baseline/report.json results/demo-quick/report/
+      posetrack compare old/report.json new/ --tolerance-mm 2 --markdown cmp.md
     """
     cmp = compare_reports(
         baseline,

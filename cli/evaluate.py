@@ -15,16 +15,13 @@ from posetrack_cli.options import (
 )
 from posetrack_cli.progress import ClickProgress
 
-from posetrack.evaluation.report import evaluate as run_evaluation
-from posetrack.evaluation.report import read_extrema_cost, write_report
-
 #: Exit status when --strict finds incomplete inputs.
 EXIT_INCOMPLETE = 3
 
 
 @click.command("evaluate")
 @click.argument("results", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@out_option("folder", help="Report folder (report.json, report.md, *.csv, figures/).")
+@out_option("folder", help="Report folder (report.md, report.html, report.json, *.csv, figures/).")
 @click.option(
     "--extrema",
     "extrema_path",
@@ -58,10 +55,22 @@ def evaluate(
     scheduler: str | None,
     quiet: bool,
 ) -> None:
-    """Evaluate tracking RESULTS (files, or folders of .h5 results) against ground truth.
+    """Evaluate tracking results against the ground truth.
 
-    Exits 0, 2 on bad input (one line), 3 with --strict when inputs are incomplete.
+    RESULTS are result files (.h5) of `posetrack track`, or folders of them.  Exits 0,
+    2 on bad input (one line), 3 with --strict when inputs are incomplete.
+
+    Examples:
+
+    \b
+      posetrack evaluate results/ --out report/
+      posetrack evaluate results/ --out report/ --strict --jobs 2
+      posetrack evaluate results/ --out report/ --extrema extrema.json
     """
+    # the report's libraries (pandas, matplotlib, numba) only once the command runs
+    from posetrack.evaluation.report import evaluate as run_evaluation
+    from posetrack.evaluation.report import read_extrema_cost, write_report
+
     files: list[Path] = []
     for r in results:
         files.extend(sorted(r.glob("*.h5")) if r.is_dir() else [r])
@@ -82,7 +91,7 @@ def evaluate(
     mean = report.overall_mean_error_mm
     ov = report.overall.summary()
     p = report.primary
-    click.echo(f"report: {out_dir / 'report.md'}")
+    click.echo(f"report: {out_dir / 'report.md'} (for a browser: {out_dir / 'report.html'})")
     if mean is not None:
         figure = f"{mean:.1f} mm"
     elif not ov.get("n_tracked"):

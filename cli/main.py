@@ -14,31 +14,65 @@ import errno
 import importlib
 import sys
 from collections.abc import Iterator, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import click
 from posetrack_cli import interrupt
 
-from posetrack import __version__
 from posetrack.errors import PosetrackError, TasksFailed
 from posetrack.io.atomic import blocking_file
 
-#: Subcommand name → (module of posetrack_cli, attribute).  Modules are imported when a
-#: command is used (or listed by --help), after the SIGINT handler is in place.
-_COMMANDS: dict[str, tuple[str, str]] = {
-    "build-db": ("build_db", "build_db"),
-    "db-info": ("build_db", "db_info"),
-    "make-motions": ("make_motions", "make_motions"),
-    "model": ("model", "model"),
-    "import": ("import_cmd", "import_depth"),
-    "synth": ("synth", "synth"),
-    "track": ("track", "track"),
-    "compare": ("compare", "compare"),
-    "datasets": ("datasets", "datasets"),
-    "render": ("render", "render"),
-    "evaluate": ("evaluate", "evaluate"),
-    "bench-extrema": ("bench_extrema", "bench_extrema"),
-    "sweep": ("sweep", "sweep"),
+
+class LazyCommand(NamedTuple):
+    """Where a subcommand lives, and its one-line help for ``posetrack --help``."""
+
+    module: str  # module of posetrack_cli
+    attr: str  # the click command in it
+    short_help: str  # the command's own short help (tests/unit/test_cli_help.py)
+
+
+#: Subcommand name → where it lives and its short help.  A module is imported only when
+#: its command is used (after the SIGINT handler is in place); ``posetrack --help`` lists
+#: the commands from this table without importing any of them (a second or more of numba,
+#: scipy, matplotlib, pandas and h5py).  Each short help is the first sentence of the
+#: command's docstring, at most 59 characters (one line of an 80-column terminal).
+_COMMANDS: dict[str, LazyCommand] = {
+    "build-db": LazyCommand(
+        "build_db", "build_db", "Build a pose database from motion capture files."
+    ),
+    "db-info": LazyCommand(
+        "build_db", "db_info", "Summarise a pose database and its coverage of motions."
+    ),
+    "make-motions": LazyCommand(
+        "make_motions", "make_motions", "Write the built-in procedural motions as BVH files."
+    ),
+    "model": LazyCommand(
+        "model", "model", "Write the body model's mesh as OBJ (and a PNG preview)."
+    ),
+    "import": LazyCommand(
+        "import_cmd", "import_depth", "Import depth frames (PNG, TUM RGB-D, NumPy) as a sequence."
+    ),
+    "synth": LazyCommand("synth", "synth", "Render depth sequences with a simulated ToF camera."),
+    "track": LazyCommand("track", "track", "Track full-body pose in depth sequences."),
+    "compare": LazyCommand(
+        "compare", "compare", "Compare two evaluation reports; exit 1 on a regression."
+    ),
+    "datasets": LazyCommand(
+        "datasets", "datasets", "Download the external data sets posetrack uses."
+    ),
+    "render": LazyCommand(
+        "render", "render", "Render tracked frames as PNG images or an animated GIF."
+    ),
+    "evaluate": LazyCommand(
+        "evaluate", "evaluate", "Evaluate tracking results against the ground truth."
+    ),
+    "bench-extrema": LazyCommand(
+        "bench_extrema", "bench_extrema", "Measure the Dijkstra cost of the geodesic extrema."
+    ),
+    "sweep": LazyCommand(
+        "sweep", "sweep", "Track sequences under a grid of tracker configurations."
+    ),
+    "export": LazyCommand("export", "export", "Write a tracking result's motion as BVH or CSV."),
 }
 
 EXIT_BAD_INPUT = 2
@@ -126,16 +160,66 @@ class PosetrackGroup(click.Group):
 
     def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
         if cmd_name not in self.commands and cmd_name in _COMMANDS:
-            module, attr = _COMMANDS[cmd_name]
-            cmd = getattr(importlib.import_module(f"posetrack_cli.{module}"), attr)
+            entry = _COMMANDS[cmd_name]
+            cmd = getattr(importlib.import_module(f"posetrack_cli.{entry.module}"), entry.attr)
             self.add_command(cmd, cmd_name)
         return super().get_command(ctx, cmd_name)
 
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The list of commands with their short help, from :data:`_COMMANDS`: listing
+        them imports none of their modules."""
+        names = self.list_commands(ctx)
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(name) for name in names)
+        rows = []
+        for name in names:
+            if name in _COMMANDS:
+                rows.append((name, _COMMANDS[name].short_help))
+                continue
+            cmd = self.get_command(ctx, name)
+            if cmd is not None and not cmd.hidden:
+                rows.append((name, cmd.get_short_help_str(limit)))
+        with formatter.section("Commands"):
+            formatter.write_dl(rows)
 
-@click.group(cls=PosetrackGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(__version__, prog_name="posetrack")
+
+def _print_version(ctx: click.Context, param: click.Parameter, value: bool) -> None:
+    """``--version``, as :func:`click.version_option` prints it; the version (package
+    metadata) is looked up only when asked for."""
+    if not value or ctx.resilient_parsing:
+        return
+    from posetrack import __version__
+
+    click.echo(f"posetrack, version {__version__}")
+    ctx.exit()
+
+
+@click.group(
+    cls=PosetrackGroup,
+    context_settings={"help_option_names": ["-h", "--help"], "show_default": True},
+    epilog="Run 'posetrack COMMAND --help' for a command's options and examples.",
+)
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_print_version,
+    help="Show the version and exit.",
+)
 def cli() -> None:
-    """Track full-body pose from a depth-camera stream, and evaluate the tracking."""
+    """Track full-body pose from a depth-camera stream, and evaluate the tracking.
+
+    Examples:
+
+    \b
+      posetrack make-motions --out motions/
+      posetrack build-db motions/ --out db.h5
+      posetrack synth --suite procedural --out sequences/ --jobs 2
+      posetrack track sequences/ --db db.h5 --out results/ --jobs 2
+      posetrack evaluate results/ --out report/
+    """
 
 
 def main(argv: Sequence[str] | None = None) -> None:

@@ -17,31 +17,42 @@ from posetrack.mocap.procedural import PROCEDURAL_MOTIONS, ProceduralParams, wri
     "--seconds",
     type=click.FloatRange(0.1, 600.0),
     default=field_default(ProceduralParams, "seconds"),
-    show_default=True,
+    help="Length of each motion, seconds.",
 )
 @click.option(
     "--fps",
     type=click.FloatRange(1.0, 1000.0),
     default=field_default(ProceduralParams, "fps"),
-    show_default=True,
+    help="Frames per second of the BVH files.",
 )
 @click.option(
-    "--seed", type=int, default=field_default(ProceduralParams, "seed"), show_default=True
+    "--seed",
+    type=int,
+    default=field_default(ProceduralParams, "seed"),
+    help="Seed of the small per-motion variations (amplitudes, phases, tempo).",
 )
 @click.option(
     "--motion",
     "names",
     multiple=True,
     type=click.Choice(list(PROCEDURAL_MOTIONS)),
-    help="Only these motions (repeatable) [default: all].",
+    show_default="all",
+    help="Only this motion (repeatable).",
 )
 def make_motions(
     out_dir: Path, seconds: float, fps: float, seed: int, names: tuple[str, ...]
 ) -> None:
-    """Write posetrack's procedural motions (walk, wave, squat, ...) as BVH files.
+    """Write the built-in procedural motions as BVH files.
 
-    They are the built-in default when no motion capture is at hand: smooth joint-angle
-    curves on the default body, far less varied than real recordings.
+    The motions (walk, wave, squat, ...) are posetrack's stand-in when no motion capture
+    is at hand: smooth joint-angle curves on the default body, far less varied than real
+    recordings.
+
+    Examples:
+
+    \b
+      posetrack make-motions --out motions/
+      posetrack make-motions --out motions/ --motion walk --seconds 8
     """
     check_output_path(out_dir, folder=True)
     files = write_procedural_set(

@@ -11,7 +11,6 @@ import numpy as np
 from posetrack_cli.options import config_field_option, config_option, out_option
 
 from posetrack.body.mesh import build_mesh
-from posetrack.body.preview import render_preview
 from posetrack.body.skeleton import N_DOF, BodyShape, default_skeleton, forward_kinematics
 from posetrack.body.skinning import skin
 from posetrack.config import Config
@@ -88,7 +87,7 @@ def _shape_options(f: click.decorators.FC) -> click.decorators.FC:
     "png_path",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Also write a PNG preview (front and side view).",
+    help="Also write a PNG preview (front and side view) to this file.",
 )
 @click.option(
     "--motion",
@@ -101,7 +100,8 @@ def _shape_options(f: click.decorators.FC) -> click.decorators.FC:
     "--frame",
     type=int,
     default=None,
-    help="Frame number as the motion file counts it [default: its first frame].",
+    show_default="the file's first frame",
+    help="Frame number of --motion, as the motion file counts it.",
 )
 @_shape_options
 @config_option
@@ -117,11 +117,19 @@ def model(
     torso_length: float,
     config: Config,
 ) -> None:
-    """Write the body model's mesh as OBJ: the rest pose, or posed by a mocap frame.
+    """Write the body model's mesh as OBJ (and a PNG preview).
 
-    The model is the default skeleton reshaped by the shape options (or the [model]
-    table of --config; the options beat it); with --motion its pose (θ) is taken from
-    the file, not its bone lengths.
+    The mesh is in the rest pose, or posed by a frame of a motion file.  The model is
+    the default skeleton reshaped by the shape options (or the [model] table of
+    --config; the options beat it); with --motion its pose (θ) is taken from the file,
+    not its bone lengths.
+
+    Examples:
+
+    \b
+      posetrack model --out body.obj --png body.png
+      posetrack model --out walk.obj --motion motions/walk.bvh --frame 100
+      posetrack model --out tall.obj --height-scale 1.1 --girth-scale 0.9
     """
     if frame is not None and motion_path is None:
         raise click.UsageError("--frame needs --motion")
@@ -156,6 +164,8 @@ def model(
         )
     written = f"wrote {out_path} ({mesh.n_vertices} vertices, {mesh.n_faces} faces; {what})"
     if png_path is not None:
+        from posetrack.body.preview import render_preview  # matplotlib: only when asked for
+
         with _writing(png_path):
             render_preview(
                 vertices, mesh.faces, png_path, joints=joints, title=f"posetrack model: {what}"

@@ -28,7 +28,8 @@ from posetrack.render import (
     "frames_spec",
     default=":",
     show_default=True,
-    help="Frames A:B (0-based, B excluded, like a Python slice); a single N for one frame.",
+    help="Frames A:B (0-based, B excluded, like a Python slice; ':' is every frame); a "
+    "single N for one frame.",
 )
 @out_option(
     "any",
@@ -40,14 +41,16 @@ from posetrack.render import (
     "db_path",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
-    help="The pose database whose body model is drawn; default the one the result was "
-    "tracked with (from its provenance), if it still exists.",
+    show_default="the result's, if it still exists",
+    help="The pose database whose body model is drawn (the result's provenance names the "
+    "one it was tracked with).",
 )
 @click.option(
     "--sequence",
     "sequence_path",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
+    show_default="where the result says",
     help="The tracked sequence, when it is no longer where the result says (drawn on even "
     "if it changed since it was tracked, with a warning).",
 )
@@ -57,6 +60,7 @@ from posetrack.render import (
     type=click.FloatRange(min=10.0),
     default=keyword_default(render_result, "dpi"),
     show_default=True,
+    help="Resolution of the images, dots per inch.",
 )
 @quiet_option
 def render(
@@ -69,7 +73,18 @@ def render(
     dpi: float,
     quiet: bool,
 ) -> None:
-    """Render frames of a tracking RESULT as PNG images or an animated GIF."""
+    """Render tracked frames as PNG images or an animated GIF.
+
+    Draws frames of RESULT (a result file of `posetrack track`): the depth image with
+    the tracked and the true skeleton, and the body mesh with the point cloud.
+
+    Examples:
+
+    \b
+      posetrack render results/walk_sr4000.hybrid.h5 --out walk.gif --frames 0:40
+      posetrack render results/walk_sr4000.hybrid.h5 --out frames/ --frames 0:10
+      posetrack render results/walk_sr4000.hybrid.h5 --out frame30.png --frames 30
+    """
     res = read_result(result_path)
     try:
         frames = parse_frames(frames_spec, res.n_frames)

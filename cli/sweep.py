@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from posetrack_cli import interrupt
@@ -17,10 +18,8 @@ from posetrack_cli.options import (
 )
 from posetrack_cli.progress import ClickProgress
 
-from posetrack.batch import raise_failures
-from posetrack.config import Config
-from posetrack.runs import cached_database, sequence_inputs
-from posetrack.sweep import read_grid, run_sweep
+if TYPE_CHECKING:
+    from posetrack.config import Config
 
 
 @click.command("sweep")
@@ -32,6 +31,7 @@ from posetrack.sweep import read_grid, run_sweep
     "--sample",
     type=click.IntRange(min=1),
     default=None,
+    show_default="the whole grid",
     help="Run this many random points of the grid instead of all of it.",
 )
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the --sample draw.")
@@ -50,13 +50,25 @@ def sweep(
     config: Config,
     quiet: bool,
 ) -> None:
-    """Track SEQUENCES (files or folders) under every point of the grid GRID_PATH.
+    """Track sequences under a grid of tracker configurations.
 
-    GRID_PATH is a TOML file of axes, e.g. "localopt.iterations" = [4, 6, 8], plus
-    optional modes = [...] and resolution = [...]; the grid is set on the defaults (or
-    on --config).  A rerun skips the pairs whose scores exist (keyed by the full
-    configuration's hash and the sequence's SHA-256).
+    Tracks SEQUENCES (files or folders) under every point of the grid GRID_PATH and
+    scores each result.  GRID_PATH is a TOML file of axes, e.g. "localopt.iterations" =
+    [4, 6, 8], plus optional modes = [...] and resolution = [...]; the grid is set on
+    the defaults (or on --config).  A rerun skips the pairs whose scores exist (keyed by
+    the full configuration's hash and the sequence's SHA-256).
+
+    Examples:
+
+    \b
+      posetrack sweep grid.toml sequences/ --db db.h5 --out sweep/
+      posetrack sweep grid.toml sequences/ --db db.h5 --out sweep/ --sample 4 -j 2
     """
+    # the tracker's libraries (numba, scipy, h5py) only once the command runs
+    from posetrack.batch import raise_failures
+    from posetrack.runs import cached_database, sequence_inputs
+    from posetrack.sweep import read_grid, run_sweep
+
     base = config.tracker_params
     grid = read_grid(grid_path, base)
     files = [seq.path for seq in sequence_inputs(sequences)]

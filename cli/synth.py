@@ -31,30 +31,46 @@ from posetrack.synth.suites import SUITES
 @click.command("synth")
 @click.argument("motions", nargs=-1, type=click.Path(exists=True, path_type=Path))
 @out_option("folder", help="Folder for the sequence files (<name>.h5) and suite.json.")
-@click.option("--suite", type=click.Choice(list(SUITES)), default=None, help="Render a suite.")
+@click.option(
+    "--suite",
+    type=click.Choice(list(SUITES)),
+    default=None,
+    help="Render this benchmark suite (datasets/SUITES.md) instead of MOTIONS.",
+)
 @click.option(
     "--camera",
     type=click.Choice(sorted(CAMERA_PROFILES)),
     default="sr4000",
     show_default=True,
-    help="Camera profile for MOTIONS.",
+    help="Camera profile for MOTIONS (a suite names its own).",
 )
 @click.option(
     "--intrinsics",
     type=click.Path(exists=True, dir_okay=False, path_type=Path),
     default=None,
-    help="Intrinsics JSON (as for `posetrack import`) instead of a profile.",
+    help="Intrinsics JSON (as for `posetrack import`) instead of --camera's profile.",
 )
 @config_field_option("synth.seed", "--seed", help="Seed of all randomness.")
-@config_field_option("synth.heading_deg", "--heading-deg", help="Actor heading, degrees, ±45°.")
 @config_field_option(
-    "synth.max_seconds", "--max-seconds", help="Render at most this many seconds of each motion."
+    "synth.heading_deg",
+    "--heading-deg",
+    help="The actor's mean heading relative to facing the camera, degrees, within ±45.",
 )
 @config_field_option(
-    "synth.actor_height_scale", "--actor-height-scale", help="The actor's height scale."
+    "synth.max_seconds",
+    "--max-seconds",
+    show_default="the whole motion",
+    help="Render at most this many seconds of each motion.",
 )
 @config_field_option(
-    "synth.actor_girth_scale", "--actor-girth-scale", help="The actor's girth scale."
+    "synth.actor_height_scale",
+    "--actor-height-scale",
+    help="Scale of every bone length and girth of the actor (the tracker's model is 1).",
+)
+@config_field_option(
+    "synth.actor_girth_scale",
+    "--actor-girth-scale",
+    help="Extra scale of every girth of the actor (the tracker's model is 1).",
 )
 @batch_options
 @config_option
@@ -75,10 +91,18 @@ def synth(
     config: Config,
     quiet: bool,
 ) -> None:
-    """Render depth sequences of MOTIONS (or of a --suite) with a simulated ToF camera.
+    """Render depth sequences with a simulated ToF camera.
 
-    Each sequence holds the depth frames, the background, the camera and the ground
-    truth (markers, joints, θ); see datasets/FORMAT.md and datasets/SUITES.md.
+    Renders MOTIONS (motion capture files) or the motions of a --suite.  Each sequence
+    holds the depth frames, the background, the camera and the ground truth (markers,
+    joints, θ); see datasets/FORMAT.md and datasets/SUITES.md.
+
+    Examples:
+
+    \b
+      posetrack synth --suite procedural --out sequences/ --jobs 2
+      posetrack synth --suite quick --out sequences/ --seed 1
+      posetrack synth motions/walk.bvh motions/wave.bvh --out sequences/
     """
     if bool(motions) == bool(suite):
         raise click.UsageError("give either MOTION files or --suite, not both or neither")

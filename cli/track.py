@@ -48,8 +48,8 @@ from posetrack.runs import (
 @click.option(
     "--overwrite",
     is_flag=True,
-    help="Replace result files that exist already (default: refuse, so that two runs or "
-    "two inputs never overwrite each other's results).",
+    help="Replace result files that exist already; without it they are refused, so that "
+    "two runs or two inputs never overwrite each other's results.",
 )
 @batch_options
 @config_option
@@ -66,13 +66,21 @@ def track(
     config: Config,
     quiet: bool,
 ) -> None:
-    """Track full-body pose in depth SEQUENCES (files or folders of .h5 sequences).
+    """Track full-body pose in depth sequences.
 
-    Every input needs its own sequence name, and result files that exist are not
-    replaced without --overwrite (both are one-line errors, exit 2, before tracking).
-    With --jobs N or --scheduler each sequence is a task on a Dask worker; the results
-    are the same as in one process (but for the timing), and a task that fails after
-    its retries is named on standard error (exit 3) while the others are written.
+    SEQUENCES are sequence files (.h5) or folders of them.  Every input needs its own
+    sequence name, and result files that exist are not replaced without --overwrite
+    (both are one-line errors, exit 2, before tracking). With --jobs N or --scheduler
+    each sequence is a task on a Dask worker; the results are the same as in one process
+    (but for the timing), and a task that fails after its retries is named on standard
+    error (exit 3) while the others are written.
+
+    Examples:
+
+    \b
+      posetrack track sequences/walk_sr4000.h5 --db db.h5 --out results/
+      posetrack track sequences/ --db db.h5 --out results/ --jobs 2 --overwrite
+      posetrack track sequences/ --db db.h5 --out results/ --mode local
     """
     params = config_with_flags(config).tracker_params  # --mode, --resolution over the file
     inputs = sequence_inputs(sequences)

@@ -2,13 +2,34 @@
 
 Implements Baak, Müller, Bharaj, Seidel, Theobalt, "A Data-Driven Approach for
 Real-Time Full Body Pose Reconstruction from a Depth Camera" (ICCV 2011).
+
+Importing the package imports nothing else: ``__version__`` is read from the installed
+package's metadata when it is first asked for (:mod:`importlib.metadata` alone takes
+tens of milliseconds, which ``posetrack --help`` does not need).
 """
 
-from importlib.metadata import PackageNotFoundError, version
+from __future__ import annotations
 
-try:
-    __version__ = version("posetrack")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0.0.0+unknown"
+import functools
+from typing import TYPE_CHECKING
 
 __all__ = ["__version__"]
+
+if TYPE_CHECKING:
+    __version__: str
+
+
+@functools.cache
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("posetrack")
+    except PackageNotFoundError:  # running from a source tree that is not installed
+        return "0.0.0+unknown"
+
+
+def __getattr__(name: str) -> str:
+    if name == "__version__":
+        return _version()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -59,7 +59,10 @@ def test_config_options_default_to_the_dataclass_defaults(name: str) -> None:
         if isinstance(p, ConfigOption):
             table = getattr(Config(), p.section)
             assert p.default == getattr(table, p.field), (name, p.name)
-            assert p.show_default is (p.default is not None)
+            if p.default is None:  # nothing, or what None means ("the whole motion")
+                assert p.show_default is False or isinstance(p.show_default, str), (name, p.name)
+            else:
+                assert p.show_default is True, (name, p.name)
 
 
 @pytest.mark.parametrize("name", sorted(COMMANDS))
