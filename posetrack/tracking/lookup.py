@@ -79,7 +79,18 @@ class LookupParams:
     tau_m : float
         Eq. 1: every permuted extremum within this of its previous end effector (0.5 m).
     k_nearest : int
-        K nearest database poses per permutation.
+        **[choice]** K nearest database poses per permutation (SPEC: e.g. 16–32), among
+        which eq. 3 chooses.  Default 256: the nearest poses in feature space are mostly
+        near-duplicates of one moment of one motion (the greedy selection keeps poses
+        18 mm apart), so a small K gives eq. 3 almost nothing to choose from; a wider
+        pool lets the pose term pick the one that continues the track.  Measured on the
+        standard suite (hybrid, seeds 0 and 1, eq. 7 pooled): K = 16 66.6 mm, 64 62.9,
+        128 62.5, 256 59.7, 512 59.9 mm; frames over 100 mm 21.3 → 15.1 % at 256.
+        Fast straight runs lose by it (run_sr4000 98 → 137 mm, seed 0), where the
+        continuity term holds back the pose that the features ask for; λ = 0.7 with
+        K = 256 was worse overall (62.0 mm), and so was a denser database instead
+        (threshold 10 mm at K = 16: 69.5 mm).  The cost is small: the τ-gated
+        permutations are few, and the kd-tree query and eq. 3 are vectorised.
     lam : float
         Eq. 3 weight λ of the feature distance against the pose distance (0.5).
     jump_m : float
@@ -93,7 +104,7 @@ class LookupParams:
     """
 
     tau_m: float = 0.5
-    k_nearest: int = 16
+    k_nearest: int = 256
     lam: float = 0.5
     jump_m: float = 0.35
     first_frame_prior: bool = True
