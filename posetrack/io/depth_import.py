@@ -756,17 +756,23 @@ def _csv_int(path: Path, line_no: int, col: str, text: str) -> int:
         raise DepthImportError(path, f"{col} {text!r} is not an integer", line=line_no) from None
 
 
-def _csv_float(path: Path, line_no: int, col: str, text: str, *, allow_empty: bool) -> float:
-    if allow_empty and text == "":
-        return math.nan
+def _plain_number(path: Path, line_no: int, what: str, text: str) -> float:
+    """``text`` as a float when it is a plain decimal number (:func:`_plain`), else a
+    one-line error naming the file, the line and ``what`` the value is."""
     try:
         if not _plain(text):
             raise ValueError(text)
-        v = float(text)
+        return float(text)
     except ValueError:
         raise DepthImportError(
-            path, f"{col} {_short(text)} is not a number", line=line_no
+            path, f"{what} {_short(text)} is not a number", line=line_no
         ) from None
+
+
+def _csv_float(path: Path, line_no: int, col: str, text: str, *, allow_empty: bool) -> float:
+    if allow_empty and text == "":
+        return math.nan
+    v = _plain_number(path, line_no, col, text)
     if math.isfinite(v) and abs(v) > MAX_MARKER_M:
         raise DepthImportError(
             path, f"{col} {text} is out of range (at most {MAX_MARKER_M:g} m)", line=line_no
@@ -866,14 +872,7 @@ def read_tum_depth_list(folder: str | Path) -> list[TumFrame]:
 
 
 def _timestamp(path: Path, line_no: int, text: str) -> float:
-    try:
-        if not _plain(text):
-            raise ValueError(text)
-        t = float(text)
-    except ValueError:
-        raise DepthImportError(
-            path, f"timestamp {_short(text)} is not a number", line=line_no
-        ) from None
+    t = _plain_number(path, line_no, "timestamp", text)
     if not (math.isfinite(t) and abs(t) <= MAX_TIMESTAMP_S):
         raise DepthImportError(
             path,
