@@ -10,7 +10,7 @@ QUICK_OUT = $(if $(filter file,$(origin OUT)),results/demo-quick,$(OUT))
 # worker processes of the demo (empty: one per core)
 JOBS    ?=
 
-.PHONY: install test test-fast lint bench bench-accuracy demo demo-quick baseline fetch-cmu clean
+.PHONY: install test test-fast lint bench bench-accuracy bench-floors demo demo-quick baseline fetch-cmu clean
 
 $(BIN)/posetrack: pyproject.toml
 	$(PY) -m venv $(VENV) && $(BIN)/pip install -q --upgrade pip && $(BIN)/pip install -q -e '.[dev,cluster]' && touch $@
@@ -32,6 +32,9 @@ bench: install  ## benchmarks, figures in results/bench/*.json (parallel.json: -
 
 bench-accuracy: install  ## tracking accuracy, standard suite, seeds 0-2, three modes (results/bench/accuracy.json)
 	POSETRACK_DATA=$(DATA) $(BIN)/python benchmarks/accuracy.py --out results/bench
+
+bench-floors: install  ## error floors of the standard suite, seed 0: what each stage reaches helped by the truth (results/bench/floors.json)
+	POSETRACK_DATA=$(DATA) $(BIN)/python benchmarks/floors.py --out results/bench
 
 demo: install  ## the main job end to end: database, standard suite, tracking (3 modes), report (in OUT, default results/demo)
 	BIN=$(BIN) OUT=$(OUT) DATA=$(DATA) JOBS=$(JOBS) bash scripts/demo.sh
