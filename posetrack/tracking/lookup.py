@@ -28,8 +28,10 @@ the cloud's centroid.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -44,7 +46,7 @@ from posetrack.body.skeleton import (
     segment_transforms,
 )
 from posetrack.body.skinning import skin
-from posetrack.database.normalize import normalize_theta, pose_distance
+from posetrack.database.normalize import normalize_theta
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.tracking.kinematics import rest_vertex_normals
@@ -65,6 +67,7 @@ __all__ = [
 ]
 
 _PERMS: IntArray = np.array(list(itertools.permutations(range(5))), dtype=np.int64)
+_POSE_DISTANCE_CACHE = 4  # references whose d_P to every database pose is kept
 # end-effector order of the features: left_hand, right_hand, left_foot, right_foot, head
 _FEET = (2, 3)
 _UPPER = (0, 1, 4)
@@ -194,6 +197,35 @@ class LookupIndex:
     centroid_m: FloatArray
     features_rel_m: FloatArray
     tree: cKDTree
+    _pose_distances: dict[tuple[bytes, int], FloatArray] = field(
+        default_factory=dict, init=False, repr=False
+    )
+
+    @property
+    def _joints(self) -> FloatArray:
+        j: FloatArray = np.ascontiguousarray(self.db.joints_m, dtype=np.float64)
+        return j
+
+    def pose_distances(self, ref_theta: FloatArray, model: Skeleton) -> FloatArray:
+        """Eq. 3's pose distance ``d_P`` (metres) of every database pose to the
+        normalised ``ref_theta`` posed on ``model``, (S,).
+
+        A frame looks up under the same reference more than once (the database
+        hypothesis, a re-initialisation, the neutral pose of every restart), so the last
+        few are kept.  ``d_P`` of all S rows by a compiled loop costs less than the
+        numpy one of the P × K candidates it is indexed by (0.4 against 8 ms here, S =
+        3,228, K = 256) and agrees with :func:`~posetrack.database.normalize.
+        pose_distance` to rounding (1e-16 m).
+        """
+        key = (np.ascontiguousarray(ref_theta, dtype=np.float64).tobytes(), id(model))
+        got = self._pose_distances.get(key)
+        if got is None:
+            ref_joints, _ = forward_kinematics(normalize_theta(ref_theta), model)
+            got = _mean_joint_distances(self._joints, ref_joints)
+            if len(self._pose_distances) >= _POSE_DISTANCE_CACHE:
+                self._pose_distances.pop(next(iter(self._pose_distances)))
+            self._pose_distances[key] = got
+        return got
 
     @classmethod
     def build(cls, db: PoseDatabase, mesh: BodyMesh, *, chunk: int = 256) -> LookupIndex:
@@ -218,6 +250,22 @@ class LookupIndex:
             cents[s:e] = (verts * w[..., None]).sum(axis=1) / tot[:, None]
         rel = db.features_m - np.tile(cents, 5)
         return cls(db, cents, rel, cKDTree(rel))
+
+
+@numba.njit(cache=True)
+def _mean_joint_distances(joints_m: FloatArray, ref_m: FloatArray) -> FloatArray:
+    """``d_P`` of every pose ``joints_m`` (S, J, 3) to ``ref_m`` (J, 3): (S,) metres."""
+    n, nj = joints_m.shape[0], joints_m.shape[1]
+    out = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for k in range(nj):
+            dx = joints_m[i, k, 0] - ref_m[k, 0]
+            dy = joints_m[i, k, 1] - ref_m[k, 1]
+            dz = joints_m[i, k, 2] - ref_m[k, 2]
+            acc += math.sqrt(dx * dx + dy * dy + dz * dz)
+        out[i] = acc / nj
+    return out
 
 
 def _vertex_areas(mesh: BodyMesh) -> FloatArray:
@@ -337,8 +385,7 @@ def _eq3(
 ) -> FloatArray:
     """Eq. 3, ``λ δ + (1 − λ) d_P(candidate, reference)``, for the candidate rows ``idx``
     (P, K) with eq. 2 distances ``delta`` (P, K), metres."""
-    prev_joints, _ = forward_kinematics(normalize_theta(ref_theta), model)
-    dp = pose_distance(index.db.joints_m[idx], prev_joints)
+    dp = index.pose_distances(ref_theta, model)[idx]
     out: FloatArray = lam * delta + (1.0 - lam) * dp
     return out
 

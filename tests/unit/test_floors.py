@@ -95,6 +95,7 @@ def walk_setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, 
     return db, seq
 
 
+@pytest.mark.slow  # renders and refines a sequence: about 8 s here
 def test_floors_of_a_sequence_the_database_holds(walk_setup: tuple[PoseDatabase, Sequence]) -> None:
     db, seq = walk_setup
     fl = sequence_floors(seq, db)
@@ -122,6 +123,7 @@ def test_floors_of_a_sequence_the_database_holds(walk_setup: tuple[PoseDatabase,
     assert fl.effector_hidden[:, [0, 1, 4]].mean() < 0.1
 
 
+@pytest.mark.slow
 def test_floors_need_ground_truth(walk_setup: tuple[PoseDatabase, Sequence]) -> None:
     db, seq = walk_setup
     gt = ("markers_cam", "marker_visible", "marker_vertex", "marker_names", "joints_cam", "theta")

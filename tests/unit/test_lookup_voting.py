@@ -105,3 +105,52 @@ def test_voting_hand_computed() -> None:
     # eq. 4 + eq. 5 of one posed model: 0.2 + 0.25
     corr = np.array([[0.1, 0.0, 0.0], [1.0, 0.3, 0.0]])
     assert hypothesis_score(corr, verts, cloud, tree) == pytest.approx(0.45)
+
+
+def test_pose_distances_of_every_database_pose_and_their_cache() -> None:
+    from posetrack.body.skeleton import (
+        BodyShape,
+        default_skeleton,
+        forward_kinematics,
+        theta_limits,
+    )
+    from posetrack.database.normalize import normalize_theta, pose_distance
+    from posetrack.database.store import PoseDatabase
+    from posetrack.tracking.lookup import LookupIndex
+
+    skel = default_skeleton()
+    rng = np.random.default_rng(7)
+    lo, hi = theta_limits()
+    theta = rng.uniform(np.maximum(lo, -1.0), np.minimum(hi, 1.0), size=(40, N_DOF))
+    joints, _ = forward_kinematics(normalize_theta(theta), skel)
+    s = joints.shape[0]
+    db = PoseDatabase(
+        joints_m=joints,
+        features_m=np.zeros((s, 15)),
+        theta=normalize_theta(theta),
+        source_file=np.array(["a.bvh"] * s),
+        source_frame=np.arange(s, dtype=np.int64) + 1,
+        select_dist_m=np.full(s, np.inf),
+        threshold_m=0.018,
+        model_bone_lengths_m=skel.bone_lengths_m,
+        body_shape=BodyShape(),
+        end_effector_vertices=np.arange(5, dtype=np.int64),
+        n_input_poses=s,
+        coverage_m=0.0,
+        mirror=False,
+        mirrored=np.zeros(s, dtype=bool),
+    )
+    index = LookupIndex(db, np.zeros((s, 3)), np.zeros((s, 15)), cKDTree(np.zeros((s, 15))))
+    # a reference placed anywhere and turned: d_P is taken in the normalised frame
+    ref = theta[3].copy()
+    ref[0:4] = [1.0, 0.5, -2.0, 2.0]
+    got = index.pose_distances(ref, skel)
+    ref_joints, _ = forward_kinematics(normalize_theta(ref), skel)
+    np.testing.assert_allclose(got, pose_distance(joints, ref_joints), rtol=0, atol=1e-12)
+    assert got[3] == pytest.approx(0.0, abs=1e-12) and np.all(np.delete(got, 3) > 0.01)
+    assert index.pose_distances(ref.copy(), skel) is got  # the same reference: kept
+    # only the last few references are kept
+    for k in range(6):
+        index.pose_distances(theta[k], skel)
+    assert index.pose_distances(ref, skel) is not got
+    np.testing.assert_array_equal(index.pose_distances(ref, skel), got)
