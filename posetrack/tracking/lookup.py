@@ -197,7 +197,7 @@ class LookupIndex:
     centroid_m: FloatArray
     features_rel_m: FloatArray
     tree: cKDTree
-    _pose_distances: dict[tuple[bytes, int], FloatArray] = field(
+    _pose_distances: dict[tuple[bytes, bytes], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
 
@@ -217,7 +217,10 @@ class LookupIndex:
         3,228, K = 256) and agrees with :func:`~posetrack.database.normalize.
         pose_distance` to rounding (1e-16 m).
         """
-        key = (np.ascontiguousarray(ref_theta, dtype=np.float64).tobytes(), id(model))
+        key = (
+            np.ascontiguousarray(ref_theta, dtype=np.float64).tobytes(),
+            np.ascontiguousarray(model.offsets_m, dtype=np.float64).tobytes(),
+        )
         got = self._pose_distances.get(key)
         if got is None:
             ref_joints, _ = forward_kinematics(normalize_theta(ref_theta), model)

@@ -149,6 +149,9 @@ def test_pose_distances_of_every_database_pose_and_their_cache() -> None:
     np.testing.assert_allclose(got, pose_distance(joints, ref_joints), rtol=0, atol=1e-12)
     assert got[3] == pytest.approx(0.0, abs=1e-12) and np.all(np.delete(got, 3) > 0.01)
     assert index.pose_distances(ref.copy(), skel) is got  # the same reference: kept
+    # the same angles on a taller body are another reference
+    tall = default_skeleton(BodyShape(height_scale=1.2))
+    assert not np.allclose(index.pose_distances(ref, tall), got)
     # only the last few references are kept
     for k in range(6):
         index.pose_distances(theta[k], skel)
