@@ -27,26 +27,54 @@ IntArray = NDArray[np.int64]
 
 __all__ = [
     "farthest_point_sampling",
+    "mean_joint_distances",
     "min_pairwise_distance",
     "nearest_distances",
     "nearest_poses",
 ]
 
 
+@numba.njit(cache=True, inline="always")
+def _pose_dist(pa: FloatArray, pb: FloatArray) -> float:
+    """Mean joint distance of two poses (J, 3), metres."""
+    nj = pa.shape[0]
+    s = 0.0
+    for j in range(nj):
+        dx = pa[j, 0] - pb[j, 0]
+        dy = pa[j, 1] - pb[j, 1]
+        dz = pa[j, 2] - pb[j, 2]
+        s += np.sqrt(dx * dx + dy * dy + dz * dz)
+    return float(s / nj)
+
+
+@numba.njit(cache=True)
+def mean_joint_distances(joints_m: FloatArray, ref_m: FloatArray) -> FloatArray:
+    """The mean joint distance ``d_P`` of every pose to one pose (compiled).
+
+    Parameters
+    ----------
+    joints_m : (S, J, 3) float64, C-contiguous
+    ref_m : (J, 3) float64
+
+    Returns
+    -------
+    (S,) float64, metres; equal to
+    :func:`posetrack.database.normalize.pose_distance` to rounding (1e-16 m).
+    """
+    out = np.empty(joints_m.shape[0])
+    for i in range(joints_m.shape[0]):
+        out[i] = _pose_dist(joints_m[i], ref_m)
+    return out
+
+
 @numba.njit(cache=True, fastmath=False)
 def _update(joints: FloatArray, cur: int, min_dist: FloatArray) -> tuple[int, float]:
-    n, nj, _ = joints.shape
+    n = joints.shape[0]
     best = -1
     best_d = -1.0
     c = joints[cur]
     for i in range(n):
-        s = 0.0
-        for j in range(nj):
-            dx = joints[i, j, 0] - c[j, 0]
-            dy = joints[i, j, 1] - c[j, 1]
-            dz = joints[i, j, 2] - c[j, 2]
-            s += np.sqrt(dx * dx + dy * dy + dz * dz)
-        d = s / nj
+        d = _pose_dist(joints[i], c)
         if d < min_dist[i]:
             min_dist[i] = d
         if min_dist[i] > best_d:

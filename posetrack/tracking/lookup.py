@@ -28,10 +28,8 @@ the cloud's centroid.
 from __future__ import annotations
 
 import itertools
-import math
 from dataclasses import dataclass, field
 
-import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -47,6 +45,7 @@ from posetrack.body.skeleton import (
 )
 from posetrack.body.skinning import skin
 from posetrack.database.normalize import normalize_theta
+from posetrack.database.sampling import mean_joint_distances
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.tracking.kinematics import rest_vertex_normals
@@ -224,7 +223,7 @@ class LookupIndex:
         got = self._pose_distances.get(key)
         if got is None:
             ref_joints, _ = forward_kinematics(normalize_theta(ref_theta), model)
-            got = _mean_joint_distances(self._joints, ref_joints)
+            got = mean_joint_distances(self._joints, ref_joints)
             if len(self._pose_distances) >= _POSE_DISTANCE_CACHE:
                 self._pose_distances.pop(next(iter(self._pose_distances)))
             self._pose_distances[key] = got
@@ -253,22 +252,6 @@ class LookupIndex:
             cents[s:e] = (verts * w[..., None]).sum(axis=1) / tot[:, None]
         rel = db.features_m - np.tile(cents, 5)
         return cls(db, cents, rel, cKDTree(rel))
-
-
-@numba.njit(cache=True)
-def _mean_joint_distances(joints_m: FloatArray, ref_m: FloatArray) -> FloatArray:
-    """``d_P`` of every pose ``joints_m`` (S, J, 3) to ``ref_m`` (J, 3): (S,) metres."""
-    n, nj = joints_m.shape[0], joints_m.shape[1]
-    out = np.empty(n)
-    for i in range(n):
-        acc = 0.0
-        for k in range(nj):
-            dx = joints_m[i, k, 0] - ref_m[k, 0]
-            dy = joints_m[i, k, 1] - ref_m[k, 1]
-            dz = joints_m[i, k, 2] - ref_m[k, 2]
-            acc += math.sqrt(dx * dx + dy * dy + dz * dz)
-        out[i] = acc / nj
-    return out
 
 
 def _vertex_areas(mesh: BodyMesh) -> FloatArray:
