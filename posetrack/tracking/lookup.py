@@ -34,12 +34,11 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from posetrack.body.mesh import BodyMesh
+from posetrack.body.mesh import BodyMesh, build_mesh
 from posetrack.body.rotations import roty
 from posetrack.body.skeleton import (
     N_DOF,
     Skeleton,
-    forward_kinematics,
     group_slice,
     segment_transforms,
 )
@@ -48,7 +47,7 @@ from posetrack.database.normalize import normalize_theta
 from posetrack.database.sampling import mean_joint_distances
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
-from posetrack.tracking.kinematics import rest_vertex_normals
+from posetrack.tracking.kinematics import SkinModel, rest_vertex_normals
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -199,6 +198,7 @@ class LookupIndex:
     _pose_distances: dict[tuple[bytes, bytes], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
+    _kinematics: dict[bytes, SkinModel] = field(default_factory=dict, init=False, repr=False)
 
     @property
     def _joints(self) -> FloatArray:
@@ -213,16 +213,20 @@ class LookupIndex:
         hypothesis, a re-initialisation, the neutral pose of every restart), so the last
         few are kept.  ``d_P`` of all S rows by a compiled loop costs less than the
         numpy one of the P × K candidates it is indexed by (0.4 against 8 ms here, S =
-        3,228, K = 256) and agrees with :func:`~posetrack.database.normalize.
-        pose_distance` to rounding (1e-16 m).
+        3,228, K = 256), and the reference is posed by the compiled forward kinematics
+        of :class:`~posetrack.tracking.kinematics.SkinModel` (0.014 against 1.6 ms for
+        :func:`~posetrack.body.skeleton.forward_kinematics`); both agree with the numpy
+        versions to rounding (1e-16 m).
         """
-        key = (
-            np.ascontiguousarray(ref_theta, dtype=np.float64).tobytes(),
-            np.ascontiguousarray(model.offsets_m, dtype=np.float64).tobytes(),
-        )
+        bones = np.ascontiguousarray(model.offsets_m, dtype=np.float64).tobytes()
+        key = (np.ascontiguousarray(ref_theta, dtype=np.float64).tobytes(), bones)
         got = self._pose_distances.get(key)
         if got is None:
-            ref_joints, _ = forward_kinematics(normalize_theta(ref_theta), model)
+            fk = self._kinematics.get(bones)
+            if fk is None:  # compiled forward kinematics (no vertices needed: one)
+                fk = SkinModel.build(model, build_mesh(model), np.arange(1))
+                self._kinematics[bones] = fk
+            ref_joints, _ = fk.kinematics(normalize_theta(ref_theta))
             got = mean_joint_distances(self._joints, ref_joints)
             if len(self._pose_distances) >= _POSE_DISTANCE_CACHE:
                 self._pose_distances.pop(next(iter(self._pose_distances)))
