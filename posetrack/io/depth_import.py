@@ -484,17 +484,22 @@ def read_intrinsics(
         raise DepthImportError(p, str(exc)) from exc
 
 
+def _read_utf8(p: Path) -> str:
+    """A text file's contents (UTF-8, an optional BOM; line ends kept as they are)."""
+    try:
+        return p.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise DepthImportError(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+
+
 def _read_json_object(p: Path) -> dict[str, object]:
     """The JSON object of an intrinsics file (UTF-8, no key twice)."""
     problem = not_a_file(p, "intrinsics file")
     if problem:
         raise DepthImportError(p, problem)
-    try:
-        text = p.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
-    except UnicodeDecodeError as exc:
-        raise DepthImportError(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    text = _read_utf8(p)
     try:
         doc = json.loads(text, object_pairs_hook=functools.partial(_no_duplicate_keys, p))
     except json.JSONDecodeError as exc:
@@ -602,12 +607,7 @@ def read_marker_csv(path: str | Path, frame_numbers: SequenceABC[int]) -> Marker
     problem = not_a_file(p)
     if problem:
         raise DepthImportError(p, problem)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except OSError as exc:
-        raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
-    except UnicodeDecodeError as exc:
-        raise DepthImportError(p, f"not UTF-8 text ({exc.reason})") from exc
+    text = _read_utf8(p)
     row_of_frame = {int(n): k for k, n in enumerate(frame_numbers)}
     n_vertices = body_mesh_vertex_count()
     columns: dict[str, int] | None = None
@@ -823,12 +823,7 @@ def read_tum_depth_list(folder: str | Path) -> list[TumFrame]:
         raise DepthImportError(
             p, f"{problem} (a TUM RGB-D folder lists its depth frames in {TUM_DEPTH_LIST})"
         )
-    try:
-        text = p.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise DepthImportError(p, f"cannot read the file ({exc.strerror})") from exc
-    except UnicodeDecodeError as exc:
-        raise DepthImportError(p, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from exc
+    text = _read_utf8(p)
     frames: list[TumFrame] = []
     stamps: list[str] = []
     seen: dict[str, int] = {}
