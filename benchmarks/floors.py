@@ -3,8 +3,9 @@
 Steadier than end-to-end eq. 7: per sequence and frame, what each stage reaches when
 the truth helps it, without feedback (:mod:`posetrack.evaluation.floors`): the body
 model fitted to the true joints, the local optimisation from the true pose and from the
-previous frame's, the database's nearest pose and that pose refined, and which end
-effectors the depth camera cannot see.  Builds the database from ``train/`` and renders
+previous frame's, the database's nearest pose and that pose refined, which end
+effectors the depth camera cannot see, and which visible hands the preparation lost
+(no cloud point within 10 cm).  Builds the database from ``train/`` and renders
 the suite as ``benchmarks/accuracy.py`` does (``--work DIR --reuse`` shares its files).
 
 With ``--results DIR`` (an accuracy run's ``results-<tag>`` folder) the tracker's own
@@ -52,6 +53,7 @@ def _floor_task(args: tuple[str, str, str | None, str | None]) -> dict[str, Any]
     counts = {k: int(np.isfinite(fl.errors_m[k]).sum()) for k in FLOORS}
     row["_sums"], row["_counts"] = sums, counts
     row["_hidden_frames"] = int(fl.effector_hidden[:, :2].any(axis=1).sum())
+    lost_frames = fl.effector_lost[:, :2].any(axis=1)
     if result is not None and Path(result).is_file():
         assert seq.joints_cam is not None
         res = read_result(result)
@@ -68,7 +70,15 @@ def _floor_task(args: tuple[str, str, str | None, str | None]) -> dict[str, Any]
         row["tracker_error_share_in_hidden_hand_frames"] = float(
             err[ok & hid].sum() / max(1e-12, err[ok].sum())
         )
-        row["_tracker"] = (float(err[ok].sum()), int(ok.sum()), float(err[ok & hid].sum()))
+        row["tracker_lost_hand_mm"] = (
+            float(err[ok & lost_frames].mean() * 1e3) if (ok & lost_frames).any() else None
+        )
+        row["_tracker"] = (
+            float(err[ok].sum()),
+            int(ok.sum()),
+            float(err[ok & hid].sum()),
+            float(err[ok & lost_frames].sum()),
+        )
     return row
 
 
@@ -82,11 +92,14 @@ def _pool(rows: list[dict[str, Any]]) -> dict[str, Any]:
     out["frames_with_hidden_hand"] = sum(r["_hidden_frames"] for r in rows) / max(
         1, out["n_frames"]
     )
+    visible = sum(r["hands_visible"] for r in rows)
+    out["visible_hand_lost_share"] = sum(r["hands_lost"] for r in rows) / max(1, visible)
     tr = [r["_tracker"] for r in rows if "_tracker" in r]
     if tr:
         total = sum(t[0] for t in tr)
         out["tracker_mm"] = total / max(1, sum(t[1] for t in tr)) * 1e3
         out["tracker_error_share_in_hidden_hand_frames"] = sum(t[2] for t in tr) / max(1e-12, total)
+        out["tracker_error_share_in_lost_hand_frames"] = sum(t[3] for t in tr) / max(1e-12, total)
     return out
 
 

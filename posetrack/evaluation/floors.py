@@ -29,6 +29,9 @@ NaN in frames whose prepared cloud has fewer than ``min_points`` points.  Beside
 right hand, left foot, right foot, head) the depth camera cannot see: outside the
 image, or behind a surface nearer than ``hidden_margin_m`` at its pixel.  A hidden
 hand has no data to be fitted to, and none of the stages above can place it.
+``effector_lost`` says which of the *visible* ones the preparation lost: no point of the
+prepared cloud lies within ``lost_radius_m`` of the effector's joint (the hands that
+"vanish in preparation").
 """
 
 from __future__ import annotations
@@ -58,7 +61,7 @@ from posetrack.tracking.tracker import TrackerParams
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-__all__ = ["FLOORS", "SequenceFloors", "effectors_hidden", "sequence_floors"]
+__all__ = ["FLOORS", "SequenceFloors", "effectors_hidden", "effectors_lost", "sequence_floors"]
 
 #: The floors, in the order of the module docstring.
 FLOORS = ("fit", "refine_truth", "refine_previous", "database_nearest", "refine_database")
@@ -76,11 +79,15 @@ class SequenceFloors:
         where the frame has too few points.
     effector_hidden : (F, 5) bool
         End effectors the depth camera cannot see (feature order).
+    effector_lost : (F, 5) bool
+        Visible end effectors with no prepared cloud point near them
+        (:func:`effectors_lost`); False where hidden.
     """
 
     name: str
     errors_m: dict[str, FloatArray]
     effector_hidden: BoolArray
+    effector_lost: BoolArray
 
     def summary(self) -> dict[str, float | int]:
         """Means over the usable frames, in mm, and the hidden shares."""
@@ -91,6 +98,11 @@ class SequenceFloors:
         hands = self.effector_hidden[:, :2]
         out["hand_hidden_share"] = float(hands.mean()) if hands.size else 0.0
         out["frames_with_hidden_effector"] = float(self.effector_hidden.any(axis=1).mean())
+        visible = int((~hands).sum())
+        lost = int(self.effector_lost[:, :2].sum())
+        out["hands_visible"] = visible
+        out["hands_lost"] = lost
+        out["visible_hand_lost_share"] = lost / visible if visible else 0.0
         return out
 
 
@@ -138,12 +150,47 @@ def effectors_hidden(
     return out
 
 
+def effectors_lost(
+    effectors_w: NDArray[np.floating],
+    cloud_tree: cKDTree,
+    visible: NDArray[np.bool_],
+    radius_m: float = 0.1,
+) -> BoolArray:
+    """Which visible end effectors have no cloud point within ``radius_m``.
+
+    Parameters
+    ----------
+    effectors_w : (5, 3) float
+        The end effectors' joints, metres, in the cloud's frame.
+    cloud_tree : cKDTree
+        Over the prepared cloud (it may be empty: then every visible effector is lost).
+    visible : (5,) bool
+        Which effectors the camera sees (``~effectors_hidden``).
+    radius_m : float
+        Joints lie a few cm inside the body: 0.1 m finds the surface of a hand or foot.
+
+    Returns
+    -------
+    (5,) bool
+        False where not visible.
+    """
+    vis = np.asarray(visible, dtype=bool)
+    out = np.zeros(vis.shape[0], dtype=bool)
+    if cloud_tree.n == 0:
+        out[:] = vis
+        return out
+    d, _ = cloud_tree.query(np.asarray(effectors_w, dtype=np.float64), k=1, workers=1)
+    out[:] = vis & ~(d <= radius_m)
+    return out
+
+
 def sequence_floors(
     seq: Sequence,
     db: PoseDatabase,
     params: TrackerParams | None = None,
     *,
     hidden_margin_m: float = 0.15,
+    lost_radius_m: float = 0.1,
     progress: Callable[[int, int], None] | None = None,
 ) -> SequenceFloors:
     """The floors of a rendered sequence (module docstring).
@@ -161,6 +208,9 @@ def sequence_floors(
         An end effector is hidden when the surface seen at its pixel is nearer than its
         own depth by more than this (joints lie inside the body, a few cm behind the
         skin), metres.
+    lost_radius_m : float
+        A visible end effector is lost when no cloud point lies within this of its
+        joint, metres (:func:`effectors_lost`).
     progress : callable, optional
         Called as ``progress(done, total)`` after every frame.
 
@@ -189,6 +239,9 @@ def sequence_floors(
     errors = {k: np.full(f, np.nan) for k in FLOORS}
     errors["database_nearest"] = cov.distance_m.astype(np.float64)
     prep = replace(prm.prep, resolution=prm.loop.resolution)
+    hidden = effectors_hidden(seq.joints_cam, seq.depth_m, seq.camera, hidden_margin_m)
+    lost = np.zeros(hidden.shape, dtype=bool)
+    eff = [JOINT_NAMES.index(n) for n in END_EFFECTORS]
 
     def err(theta: FloatArray, k: int) -> float:
         j, _ = forward_kinematics(theta, skel)
@@ -197,9 +250,13 @@ def sequence_floors(
     for k in range(f):
         frame = prepare(seq.depth_m[k], seq.background_m, seq.camera, prep)
         errors["fit"][k] = float(np.linalg.norm(fit_joints[k] - joints_w[k], axis=-1).mean())
+        cloud = frame.cloud_w
+        tree = cKDTree(cloud)
+        # the cloud may be scaled about its centroid (prep.cloud_scale): so are the joints
+        c, s = frame.centroid_w, prep.cloud_scale
+        at = joints_w[k, eff] if cloud.shape[0] == 0 else c + s * (joints_w[k, eff] - c)
+        lost[k] = effectors_lost(at, tree, ~hidden[k], lost_radius_m)
         if frame.cloud_w.shape[0] >= prm.loop.min_points:
-            cloud = frame.cloud_w
-            tree = cKDTree(cloud)
             errors["refine_truth"][k] = err(refine(fit[k], tree, cloud, corr, lo).theta, k)
             start = fit[max(k - 1, 0)]
             errors["refine_previous"][k] = err(refine(start, tree, cloud, corr, lo).theta, k)
@@ -210,5 +267,4 @@ def sequence_floors(
             errors["refine_database"][k] = err(refine(th, tree, cloud, corr, db_lo).theta, k)
         if progress is not None:
             progress(k + 1, f)
-    hidden = effectors_hidden(seq.joints_cam, seq.depth_m, seq.camera, hidden_margin_m)
-    return SequenceFloors(seq.name, errors, hidden)
+    return SequenceFloors(seq.name, errors, hidden, lost)

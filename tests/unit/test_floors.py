@@ -7,12 +7,13 @@ import dataclasses
 
 import numpy as np
 import pytest
+from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import JOINT_NAMES
 from posetrack.camera import camera_profile
 from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import PoseDatabase
-from posetrack.evaluation.floors import FLOORS, effectors_hidden, sequence_floors
+from posetrack.evaluation.floors import FLOORS, effectors_hidden, effectors_lost, sequence_floors
 from posetrack.io.sequence import Sequence
 from posetrack.mocap.load import load_motion
 from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
@@ -54,6 +55,24 @@ def test_hidden_effectors_on_a_wall_z_depth() -> None:
     assert effectors_hidden(j, depth, cam, margin_m=0.05).tolist() == [
         [True, True, False, True, False]
     ]
+
+
+def test_lost_effectors_are_the_visible_ones_without_a_cloud_point_near() -> None:
+    eff = np.array(
+        [[0.0, 0.0, -2.0], [0.5, 0.0, -2.0], [0.0, -0.9, -2.0], [0.2, -0.9, -2.0], [0, 0.7, -2]]
+    )
+    cloud = np.array([[0.0, 0.0, -1.95], [0.5, 0.0, -2.11], [0.0, -0.9, -2.0]])
+    tree = cKDTree(cloud)
+    visible = np.array([True, True, True, True, False])
+    # LH 5 cm from a point, RH 11 cm, LF on one, RF 20 cm, head hidden (no point either)
+    assert effectors_lost(eff, tree, visible).tolist() == [False, True, False, True, False]
+    assert effectors_lost(eff, tree, visible, radius_m=0.15).tolist() == [
+        False, False, False, True, False,
+    ]  # fmt: skip
+    # an empty cloud loses every visible effector
+    assert effectors_lost(eff, cKDTree(np.zeros((0, 3))), visible).tolist() == [
+        True, True, True, True, False,
+    ]  # fmt: skip
 
 
 def test_hidden_effectors_radial_depth_off_axis() -> None:
@@ -121,6 +140,10 @@ def test_floors_of_a_sequence_the_database_holds(walk_setup: tuple[PoseDatabase,
     assert s["refine_truth_mm"] == pytest.approx(e["refine_truth"].mean() * 1e3)
     # a walk seen from the front: hands and head are visible in nearly every frame
     assert fl.effector_hidden[:, [0, 1, 4]].mean() < 0.1
+    # and a clean sensor keeps them in the cloud
+    assert fl.effector_lost.shape == (f, 5)
+    assert not (fl.effector_lost & fl.effector_hidden).any()
+    assert s["visible_hand_lost_share"] < 0.05
 
 
 @pytest.mark.slow
