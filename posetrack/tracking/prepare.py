@@ -34,6 +34,13 @@ Steps (:func:`prepare`), all at the input resolution
      pixels are split into connected pieces (8-neighbours whose depths differ by at most
      ``speck_step_m``) and every piece of at most ``speck_max_pixels`` pixels is deleted
      (``speck_max_pixels = 0``: none).  Pieces are counted at the input resolution.
+     A small piece that lies well in front of the background can be kept
+     (``speck_keep_gap_m``, off by default): speck removal takes most of the visible
+     hands that go missing at SR4000 resolution (a hand beside the body whose arm is
+     hidden behind it forms a piece of its own), but keeping them (0.5 m) did not
+     measurably change the tracking: eq. 7 of the standard suite, hybrid, seeds 0-1
+     59.7 → 60.2 mm, seeds 2-3 61.6 → 60.3 mm; the local optimisation from the true
+     previous pose 30.6 mm both (``make bench-floors``).
    * ``"erode"`` (the paper's step): one-pixel binary erosion of the foreground mask: a
      foreground pixel survives when none of its neighbours is a non-foreground pixel
      (background *or* hole).  The neighbourhood is the **8-neighbourhood** by default
@@ -143,6 +150,20 @@ class PrepParams:
         Mixed-pixel filter: two neighbouring pixels belong to one piece when their
         depths differ by at most this, metres (finite, > 0; 0.3: a hand held in front of
         the torso is part of the body's piece, noise on a wall 2 m behind it is not).
+    speck_keep_gap_m : float
+        **[choice]** Mixed-pixel filter: a small piece is kept when its pixels lie on
+        average more than this in front of the background, metres (finite, >= 0; 0, the
+        default, deletes every small piece).  Background noise lies just in front of the
+        background; a hand seen beside the body while its arm is hidden does not, and
+        at SR4000 resolution it is a piece of 4 to 16 pixels.  Where the background has
+        no return a pixel counts with a gap of 0.  Measured on the rendered standard
+        suite (seed 0): visible hands with no cloud point within 10 cm, 8.7 % of them
+        with 0, 1.7 % with 0.5 m (1.5 % without speck removal); but eq. 7 and the
+        one-frame floors did not change beyond noise (module docstring, step 3), so it
+        is off.
+    speck_keep_area_m2 : float
+        With ``speck_keep_gap_m``: the kept piece must also cover at least this surface,
+        m² (>= 0), each pixel counting ``d² / (fx fy)``; 0 (default) lets any size pass.
     erosion_connectivity : int
         Neighbourhood of the erosion: 8 (the 3×3 window, default) or 4.
     erode_at_holes : bool
@@ -179,6 +200,8 @@ class PrepParams:
     mixed_tolerance_m: float = 0.12
     speck_max_pixels: int = 16
     speck_step_m: float = 0.3
+    speck_keep_gap_m: float = 0.0
+    speck_keep_area_m2: float = 0.0
     erosion_connectivity: int = 8
     erode_at_holes: bool = False
     median: bool = True
@@ -191,7 +214,15 @@ class PrepParams:
         for name in ("median", "erode_at_holes"):
             if not isinstance(getattr(self, name), bool):
                 raise ConfigError(f"prepare.{name} must be true or false")
-        for name in ("margin_m", "max_range_m", "mixed_tolerance_m", "speck_step_m", "cloud_scale"):
+        for name in (
+            "margin_m",
+            "max_range_m",
+            "mixed_tolerance_m",
+            "speck_step_m",
+            "speck_keep_gap_m",
+            "speck_keep_area_m2",
+            "cloud_scale",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ConfigError(f"prepare.{name} must be a number, got {value!r}")
@@ -214,6 +245,14 @@ class PrepParams:
             )
         if self.speck_max_pixels < 0:
             raise ConfigError(f"prepare.speck_max_pixels must be >= 0, got {self.speck_max_pixels}")
+        if not (math.isfinite(self.speck_keep_gap_m) and self.speck_keep_gap_m >= 0.0):
+            raise ConfigError(
+                f"prepare.speck_keep_gap_m must be finite and >= 0, got {self.speck_keep_gap_m}"
+            )
+        if not (math.isfinite(self.speck_keep_area_m2) and self.speck_keep_area_m2 >= 0.0):
+            raise ConfigError(
+                f"prepare.speck_keep_area_m2 must be finite and >= 0, got {self.speck_keep_area_m2}"
+            )
         if not (math.isfinite(self.speck_step_m) and self.speck_step_m > 0.0):
             raise ConfigError(
                 f"prepare.speck_step_m must be finite and > 0, got {self.speck_step_m}"
@@ -358,7 +397,16 @@ def _mixed(depth: FloatArray, fg: BoolArray, tolerance: float) -> BoolArray:
 
 
 @numba.njit(cache=True)
-def _specks(depth: FloatArray, mask: BoolArray, tolerance: float, max_pixels: int) -> BoolArray:
+def _specks(
+    depth: FloatArray,
+    mask: BoolArray,
+    tolerance: float,
+    max_pixels: int,
+    background: FloatArray,
+    keep_gap: float,
+    keep_area: float,
+    inv_fxfy: float,
+) -> BoolArray:
     """Step 3, ``"mixed"``: delete the connected pieces of ``mask`` of ``<= max_pixels``.
 
     Two masked 8-neighbours are connected when their depths differ by at most
@@ -430,6 +478,20 @@ def _specks(depth: FloatArray, mask: BoolArray, tolerance: float, max_pixels: in
                         stack[top] = q
                         top += 1
             mark = 2 if large else 3
+            if not large and keep_gap > 0.0:
+                # a small piece well in front of the background is no background noise
+                gap = 0.0
+                area = 0.0
+                for i in range(n):
+                    p = seen[i]
+                    pv = p // pw - 1
+                    pu = p - (pv + 1) * pw - 1
+                    b = background[pv, pu]
+                    area += dz[p] * dz[p] * inv_fxfy
+                    if np.isfinite(b) and b > 0.0:
+                        gap += b - dz[p]
+                if gap > keep_gap * n and area >= keep_area:
+                    mark = 5
             for i in range(n):
                 state[seen[i]] = mark
             for i in range(top):
@@ -438,7 +500,8 @@ def _specks(depth: FloatArray, mask: BoolArray, tolerance: float, max_pixels: in
     for v in range(h):
         row = (v + 1) * pw + 1
         for u in range(w):
-            out[v, u] = state[row + u] == 2
+            st = state[row + u]
+            out[v, u] = st == 2 or st == 5
     return out
 
 
@@ -640,13 +703,24 @@ def reduction_factor(n_points: int, resolution: Resolution, point_budget: int) -
     return s
 
 
-def _contour(d: FloatArray, mask: BoolArray, prm: PrepParams) -> BoolArray:
+def _contour(
+    d: FloatArray, mask: BoolArray, prm: PrepParams, b: FloatArray, camera: Camera
+) -> BoolArray:
     """The contour step on a foreground mask: mixed-pixel filter (and specks), erosion, or
     nothing (``prm.contour``)."""
     if prm.contour == "mixed":
         mask = _mixed(d, mask, float(prm.mixed_tolerance_m))
         if prm.speck_max_pixels > 0:
-            mask = _specks(d, mask, float(prm.speck_step_m), prm.speck_max_pixels)
+            mask = _specks(
+                d,
+                mask,
+                float(prm.speck_step_m),
+                prm.speck_max_pixels,
+                b,
+                float(prm.speck_keep_gap_m),
+                float(prm.speck_keep_area_m2),
+                1.0 / (camera.fx * camera.fy),
+            )
     elif prm.contour == "erode":
         solid = ~mask
         if not prm.erode_at_holes:
@@ -714,7 +788,13 @@ def prepare(
     # box with that margin, which gives the same values as the whole image
     v0, v1, u0, u1 = _window(fg, 2, 1)
     dw = np.ascontiguousarray(d[v0:v1, u0:u1])
-    mw = _contour(dw, np.ascontiguousarray(fg[v0:v1, u0:u1]), prm)
+    mw = _contour(
+        dw,
+        np.ascontiguousarray(fg[v0:v1, u0:u1]),
+        prm,
+        np.ascontiguousarray(b[v0:v1, u0:u1]),
+        camera,
+    )
     radial = camera.depth_kind == "radial"
     zw = _to_z(dw, mw, radial, camera.fx, camera.fy, camera.cx, camera.cy, u0, v0)
     if prm.median:

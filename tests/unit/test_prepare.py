@@ -375,7 +375,7 @@ def _whole_image_prepare(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Steps 2-7 on the whole image (what prepare does on the foreground's window)."""
     fg = P._foreground(d, bg, prm.margin_m, prm.max_range_m)
-    mask = P._contour(d, fg, prm)
+    mask = P._contour(d, fg, prm, bg, cam)
     z = P._to_z(d, mask, cam.depth_kind == "radial", cam.fx, cam.fy, cam.cx, cam.cy)
     if prm.median:
         z = P._median3(z, mask)

@@ -77,6 +77,10 @@ def test_defaults() -> None:
         {"speck_max_pixels": 2.0},
         {"speck_step_m": 0.0},
         {"speck_step_m": float("nan")},
+        {"speck_keep_gap_m": -0.1},
+        {"speck_keep_gap_m": float("inf")},
+        {"speck_keep_area_m2": -1e-4},
+        {"speck_keep_area_m2": float("inf")},
     ],
 )
 def test_bad_params(kwargs: dict[str, object]) -> None:
@@ -154,6 +158,36 @@ def test_specks_up_to_the_size_limit_are_deleted() -> None:
     # speck removal off: everything the mixed-pixel filter keeps stays
     off = prepare(d, bg, cam, dataclasses.replace(MIXED, speck_max_pixels=0))
     np.testing.assert_array_equal(off.mask, d < BG - 0.1)
+
+
+def test_a_small_piece_far_in_front_of_the_background_can_be_kept() -> None:
+    # a hand seen beside the body while its arm is hidden: a piece of its own, 1.2 m in
+    # front of the wall; wall noise 15 cm in front of it
+    cam = _cam(20, 10)
+    bg = np.full((10, 20), BG)
+    d = bg.copy()
+    d[1:9, 1:6] = 2.0  # the body: 40 pixels
+    d[2:5, 10:13] = 3.3  # the hand: 9 pixels, gap 1.2 m
+    d[7:9, 15:18] = 4.35  # noise: 6 pixels, gap 0.15 m
+    hand = np.zeros(d.shape, dtype=bool)
+    hand[2:5, 10:13] = True
+    body = np.zeros(d.shape, dtype=bool)
+    body[1:9, 1:6] = True
+    assert prepare(d, bg, cam, MIXED).mask.sum() == 40  # default: both pieces go
+    keep = dataclasses.replace(MIXED, speck_keep_gap_m=0.5)
+    np.testing.assert_array_equal(prepare(d, bg, cam, keep).mask, body | hand)
+    # the gap is the piece's mean, 1.2 m
+    assert prepare(d, bg, cam, dataclasses.replace(keep, speck_keep_gap_m=1.25)).mask.sum() == 40
+    assert prepare(d, bg, cam, dataclasses.replace(keep, speck_keep_gap_m=1.15)).mask[hand].all()
+    # the surface test: 9 pixels of (3.3 m / 10 px)^2 = 0.98 m^2
+    area = 9 * 3.3**2 / 100.0
+    small = dataclasses.replace(keep, speck_keep_area_m2=area * 1.01)
+    assert prepare(d, bg, cam, small).mask.sum() == 40
+    big = dataclasses.replace(keep, speck_keep_area_m2=area * 0.99)
+    np.testing.assert_array_equal(prepare(d, bg, cam, big).mask, body | hand)
+    # no background return: no gap, the piece goes
+    bg[2:5, 10:13] = 0.0
+    assert prepare(d, bg, cam, keep).mask.sum() == 40
 
 
 def test_a_depth_step_beyond_speck_step_splits_a_piece() -> None:
