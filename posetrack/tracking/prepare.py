@@ -34,13 +34,14 @@ Steps (:func:`prepare`), all at the input resolution
      pixels are split into connected pieces (8-neighbours whose depths differ by at most
      ``speck_step_m``) and every piece of at most ``speck_max_pixels`` pixels is deleted
      (``speck_max_pixels = 0``: none).  Pieces are counted at the input resolution.
-     A small piece that lies well in front of the background can be kept
-     (``speck_keep_gap_m``, off by default): speck removal takes most of the visible
-     hands that go missing at SR4000 resolution (a hand beside the body whose arm is
-     hidden behind it forms a piece of its own), but keeping them (0.5 m) did not
-     measurably change the tracking: eq. 7 of the standard suite, hybrid, seeds 0-1
-     59.7 → 60.2 mm, seeds 2-3 61.6 → 60.3 mm; the local optimisation from the true
-     previous pose 30.6 mm both (``make bench-floors``).
+     A small piece that lies well in front of the background is kept
+     (``speck_keep_gap_m``, 0.5 m): the speck removal took most of the visible hands
+     that went missing at SR4000 resolution (a hand beside the body whose arm is hidden
+     behind it forms a piece of its own).  Alone, keeping them changes the tracking
+     within noise (eq. 7 of the standard suite, hybrid, seeds 0-1 59.7 → 60.2 mm, seeds
+     2-3 61.6 → 60.3 mm; the local optimisation from the true previous pose 30.6 mm
+     both, ``make bench-floors``); with the limb repair of the tracker, which swings a
+     lost arm to such a hand, 59.7 / 61.6 → 57.2 / 56.4 mm.  0 gives the old removal.
    * ``"erode"`` (the paper's step): one-pixel binary erosion of the foreground mask: a
      foreground pixel survives when none of its neighbours is a non-foreground pixel
      (background *or* hole).  The neighbourhood is the **8-neighbourhood** by default
@@ -152,15 +153,16 @@ class PrepParams:
         the torso is part of the body's piece, noise on a wall 2 m behind it is not).
     speck_keep_gap_m : float
         **[choice]** Mixed-pixel filter: a small piece is kept when its pixels lie on
-        average more than this in front of the background, metres (finite, >= 0; 0, the
-        default, deletes every small piece).  Background noise lies just in front of the
-        background; a hand seen beside the body while its arm is hidden does not, and
-        at SR4000 resolution it is a piece of 4 to 16 pixels.  Where the background has
-        no return a pixel counts with a gap of 0.  Measured on the rendered standard
-        suite (seed 0): visible hands with no cloud point within 10 cm, 8.7 % of them
-        with 0, 1.7 % with 0.5 m (1.5 % without speck removal); but eq. 7 and the
-        one-frame floors did not change beyond noise (module docstring, step 3), so it
-        is off.
+        average more than this in front of the background, metres (finite, >= 0; 0
+        deletes every small piece, as before).  Background noise lies just in front of
+        the background (the wall's 7 cm of noise against the 10 cm margin); a hand seen
+        beside the body while its arm is hidden does not, and at SR4000 resolution it
+        is a piece of 4 to 16 pixels.  Where the background has no return a pixel
+        counts with a gap of 0.  Default 0.5, measured on the rendered standard suite
+        (seed 0): visible hands with no cloud point within 10 cm, 8.7 % of them with 0,
+        1.7 % with 0.5 m (1.5 % without speck removal); the tracking gains with the
+        limb repair (``tracker.repair_limbs``) that uses those hands (module
+        docstring, step 3).
     speck_keep_area_m2 : float
         With ``speck_keep_gap_m``: the kept piece must also cover at least this surface,
         m² (>= 0), each pixel counting ``d² / (fx fy)``; 0 (default) lets any size pass.
@@ -200,7 +202,7 @@ class PrepParams:
     mixed_tolerance_m: float = 0.12
     speck_max_pixels: int = 16
     speck_step_m: float = 0.3
-    speck_keep_gap_m: float = 0.0
+    speck_keep_gap_m: float = 0.5
     speck_keep_area_m2: float = 0.0
     erosion_connectivity: int = 8
     erode_at_holes: bool = False

@@ -14,7 +14,9 @@ full turn, its sign resolved by the local hypothesis' yaw (so the local optimisa
 runs before the lookup); the first frame refines several database candidates and keeps
 the best by eq. 4 + eq. 5 (``restart_candidates``); a frame whose better hypothesis
 still explains the cloud badly is re-initialised from such candidates
-(``reinit_vote_m``); the vote can take a temporal term (``temporal_weight``, off).
+(``reinit_vote_m``); limbs are swung towards the data the final pose leaves unexplained
+(``repair_limbs``, :mod:`posetrack.tracking.repair`); the vote can take a temporal term
+(``temporal_weight``, off).
 
 Modes (the paper's ablations, Fig. 5): ``hybrid`` as above; ``local``: local
 optimisation from the previous pose only (the database initialises the first frame);
@@ -58,6 +60,7 @@ from posetrack.tracking.lookup import (
     neutral_pose,
 )
 from posetrack.tracking.prepare import PrepParams, prepare
+from posetrack.tracking.repair import limb_table, swings, unexplained_targets
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
 from posetrack.tracking.voting import hypothesis_score
 
@@ -151,6 +154,40 @@ class TrackerLoopParams:
         tracked; 0 starts from ``θ_{t-1}`` (the paper), and the default: 0.5 measured
         2 mm worse on the standard suite (seeds 0, 1; noise level), although from the
         true previous pose it brings a jump frame 4 mm closer (43 → 39 mm joint error).
+    repair_limbs : bool
+        **[choice]** Limb repair (:mod:`posetrack.tracking.repair`), hybrid mode only:
+        after the vote (and any re-initialisation), each limb whose reach covers an
+        unexplained datum (an extremum or a cluster of cloud points far from the posed
+        mesh) is swung towards it, refined (``localopt``) and scored; the best is kept
+        when it beats the frame's pose by ``repair_margin_m`` (eq. 4 + eq. 5).  The
+        winner stays that of the pose it repaired.  On by default: on the standard suite
+        (hybrid, eq. 7, seeds 0-1 / 2-3) the defaults give 57.2 / 56.4 mm against 59.7 /
+        61.6 without repair and without ``prep.speck_keep_gap_m``; either alone gives
+        58.4 / 62.0 (repair) and 60.2 / 60.3 (kept specks): the repair needs the hands
+        that the speck removal would delete.  Frames over 100 mm: 15.1 / 16.5 → 13.1 /
+        12.4 %.  False: the paper's tracker.
+    repair_extremum_m : float
+        An extremum farther than this from every vertex of the posed mesh is
+        unexplained, metres.
+    repair_cloud_m : float
+        A cloud point farther than this from the posed mesh is unexplained, metres.
+    repair_targets : int
+        At most this many unexplained extrema and this many clusters per frame (1; 2
+        measured the same).
+    repair_margin_m : float
+        A repaired pose must score at least this much better, metres (0.003; 0 measured
+        worse, since a swing that scores a hair better and is wrong is fed back; 0.005
+        the same as 0.003).
+    repair_swings : int
+        At most this many swung poses are refined per frame, the limbs that look lost
+        first (their end effector farthest from every extremum;
+        :func:`~posetrack.tracking.repair.swings`).  3: seeds 0-1 / 2-3 57.2 / 56.4 mm,
+        the same as 4 (every limb in reach: 56.7 / 57.1) for three quarters of the
+        refinements; 2: 58.2 / 57.8.
+    repair_legs : bool
+        Swing the legs as well as the arms (arms only, with 4 swings: seeds 0-1 / 2-3
+        57.0 / 57.6 mm, within noise of all four limbs' 56.7 / 57.1; it helps kick_sr4000
+        and hurts kick_kinect1).
     """
 
     mode: Mode = "hybrid"
@@ -167,6 +204,13 @@ class TrackerLoopParams:
     reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
     predict_weight: float = 0.0
+    repair_limbs: bool = True
+    repair_extremum_m: float = 0.15
+    repair_cloud_m: float = 0.12
+    repair_targets: int = 1
+    repair_margin_m: float = 0.003
+    repair_swings: int = 3
+    repair_legs: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -202,6 +246,27 @@ class TrackerLoopParams:
             )
         if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
             raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
+        if not isinstance(self.repair_legs, bool):
+            raise ConfigError(
+                f"tracker repair_legs must be true or false, got {self.repair_legs!r}"
+            )
+        if not isinstance(self.repair_limbs, bool):
+            raise ConfigError(
+                f"tracker repair_limbs must be true or false, got {self.repair_limbs!r}"
+            )
+        for name in ("repair_extremum_m", "repair_cloud_m"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not (
+                isinstance(v, int | float) and math.isfinite(v) and v > 0
+            ):
+                raise ConfigError(f"tracker {name} must be positive and finite, got {v!r}")
+        v = self.repair_margin_m
+        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            raise ConfigError(f"tracker repair_margin_m must be >= 0 and finite, got {v!r}")
+        for name in ("repair_targets", "repair_swings"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ConfigError(f"tracker {name} must be an integer >= 1, got {v!r}")
 
 
 @dataclass(frozen=True)
@@ -355,6 +420,8 @@ class Tracker:
         self.prev_tracked = False
         self.score_level: float | None = None
         self._iterations = 0
+        limbs = limb_table(self.corr_model)
+        self.limbs = limbs if params.loop.repair_legs else limbs[:2]
 
     def reset(self) -> None:
         """Forget the previous frame (the next frame initialises from the database)."""
@@ -683,8 +750,37 @@ class Tracker:
             )
             if found is not None and found[0] < raw_best:
                 winner, final, raw_best = 1, found[1], found[0]
+        if prm.loop.mode == "hybrid" and prm.loop.repair_limbs:
+            clock.lap("voting")
+            final, raw_best = self._repair(final, raw_best, scene)
+            clock.lap("local_opt")
         self._track_level(raw_best)
         return winner, final, (s_loc, s_db)
+
+    def _repair(self, theta: FloatArray, score_m: float, scene: _Scene) -> tuple[FloatArray, float]:
+        """Limb repair (:mod:`posetrack.tracking.repair`): the best refined swing of a limb
+        towards unexplained data, when it scores better than ``theta`` (eq. 4 + eq. 5)."""
+        loop = self.params.loop
+        targets = unexplained_targets(
+            self.all_model.skin(theta),
+            scene.extrema_w,
+            scene.cloud_w,
+            extremum_m=loop.repair_extremum_m,
+            cloud_m=loop.repair_cloud_m,
+            max_targets=loop.repair_targets,
+        )
+        if targets.shape[0] == 0:
+            return theta, score_m
+        best, best_m = theta, score_m - loop.repair_margin_m
+        starts = swings(
+            self.corr_model, theta, targets, self.limbs, loop.repair_swings, scene.extrema_w
+        )
+        for start in starts:
+            cand = self._refine(start, scene, self.params.localopt)
+            s = self._score(cand, scene, temporal=False)
+            if s < best_m:
+                best, best_m = cand, s
+        return best, min(best_m, score_m)
 
     def _needs_reinit(self, best_m: float) -> bool:
         """Whether the better hypothesis explains the cloud badly (``reinit_*``)."""

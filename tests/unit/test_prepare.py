@@ -514,6 +514,9 @@ def test_rendered_noisy_few_mixed_pixels_survive(
     clean person.  The mixed-pixel filter lets 2.1 % through and the median hardly
     changes that (2.1 %, 0.8 % of the cloud: pixels just outside the person that took
     its depth, one pixel too wide a silhouette), and the mask covers 86 % of the person.
+    Keeping the small pieces well in front of the background (``speck_keep_gap_m``
+    0.5 m, the default) lets 4.5 % through, 3.9 % after the median (1.5 % of the
+    cloud): some specks of mixed pixels float as far from the wall as a hand would.
     """
     cam, clean, noisy, bg = wave_pair
     n_mixed = n_surviving = n_cloud = 0
@@ -541,9 +544,9 @@ def test_rendered_noisy_few_mixed_pixels_survive(
         assert n_surviving < 0.006 * n_cloud
         assert 0.7 < min(coverage) < 0.8
     else:
-        assert n_surviving_raw < 0.03 * n_mixed
-        assert n_surviving < 0.03 * n_mixed
-        assert n_surviving < 0.01 * n_cloud
+        assert n_surviving_raw < 0.05 * n_mixed
+        assert n_surviving < 0.045 * n_mixed
+        assert n_surviving < 0.02 * n_cloud
         assert min(coverage) > 0.84
 
 

@@ -63,6 +63,7 @@ def test_defaults() -> None:
     assert p.contour == "mixed"
     assert p.mixed_tolerance_m == 0.12
     assert (p.speck_max_pixels, p.speck_step_m) == (16, 0.3)
+    assert (p.speck_keep_gap_m, p.speck_keep_area_m2) == (0.5, 0.0)
 
 
 @pytest.mark.parametrize(
@@ -173,8 +174,10 @@ def test_a_small_piece_far_in_front_of_the_background_can_be_kept() -> None:
     hand[2:5, 10:13] = True
     body = np.zeros(d.shape, dtype=bool)
     body[1:9, 1:6] = True
-    assert prepare(d, bg, cam, MIXED).mask.sum() == 40  # default: both pieces go
+    off = dataclasses.replace(MIXED, speck_keep_gap_m=0.0)
+    assert prepare(d, bg, cam, off).mask.sum() == 40  # both pieces go
     keep = dataclasses.replace(MIXED, speck_keep_gap_m=0.5)
+    assert keep == MIXED  # the default
     np.testing.assert_array_equal(prepare(d, bg, cam, keep).mask, body | hand)
     # the gap is the piece's mean, 1.2 m
     assert prepare(d, bg, cam, dataclasses.replace(keep, speck_keep_gap_m=1.25)).mask.sum() == 40

@@ -1,0 +1,176 @@
+"""Limb repair (posetrack.tracking.repair): limbs swung towards unexplained data."""
+
+from __future__ import annotations
+
+import itertools
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from posetrack.body.mesh import build_mesh
+from posetrack.body.skeleton import JOINT_INDEX, N_DOF, default_skeleton, theta_limits
+from posetrack.camera import camera_profile
+from posetrack.database.build import DatabaseParams, build_database
+from posetrack.database.store import PoseDatabase
+from posetrack.errors import ConfigError
+from posetrack.io.sequence import Sequence
+from posetrack.mocap.load import load_motion
+from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
+from posetrack.synth.scene import SceneParams
+from posetrack.synth.sensor import SensorParams
+from posetrack.synth.synthesize import SynthParams, synthesize
+from posetrack.tracking.kinematics import SkinModel
+from posetrack.tracking.repair import (
+    CLUSTER_MIN_POINTS,
+    limb_table,
+    swing_limb,
+    unexplained_targets,
+)
+from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, _Scene
+
+
+@pytest.fixture(scope="module")
+def model() -> SkinModel:
+    sk = default_skeleton()
+    return SkinModel.build(sk, build_mesh(sk))
+
+
+def test_limb_table_holds_the_four_limbs_and_their_lengths(model: SkinModel) -> None:
+    limbs = limb_table(model)
+    j = JOINT_INDEX
+    assert [(limb.root, limb.effector) for limb in limbs] == [
+        (j["left_shoulder"], j["left_hand"]),
+        (j["right_shoulder"], j["right_hand"]),
+        (j["left_hip"], j["left_foot"]),
+        (j["right_hip"], j["right_foot"]),
+    ]
+    rest, _ = model.kinematics(np.zeros(N_DOF))
+    chain = ("left_shoulder", "left_elbow", "left_wrist", "left_hand")
+    arm = sum(np.linalg.norm(rest[j[a]] - rest[j[b]]) for a, b in itertools.pairwise(chain))
+    assert limbs[0].reach_m == pytest.approx(arm)
+    assert limbs[0].reach_m == pytest.approx(limbs[1].reach_m)  # a symmetric model
+    assert limbs[2].reach_m > limbs[0].reach_m  # legs are longer than arms
+
+
+def test_a_swung_limb_points_at_its_target_and_nothing_else_moves(model: SkinModel) -> None:
+    rng = np.random.default_rng(3)
+    lo, hi = theta_limits()
+    for limb in limb_table(model):
+        theta = np.clip(rng.normal(0.0, 0.3, N_DOF), lo, hi)
+        theta[:3] = (0.1, 0.9, -3.0)
+        joints, rot = model.kinematics(theta)
+        direction = rng.normal(size=3)
+        direction /= np.linalg.norm(direction)
+        target = joints[limb.root] + 0.6 * limb.reach_m * direction
+        out = swing_limb(model, theta, joints, rot, limb, target)
+        assert out is not None
+        moved, _ = model.kinematics(out)
+        d = moved[limb.effector] - moved[limb.root]
+        assert float(d @ direction) / float(np.linalg.norm(d)) > 0.999
+        # the limb keeps its shape: the same root-to-effector length
+        assert np.linalg.norm(d) == pytest.approx(
+            np.linalg.norm(joints[limb.effector] - joints[limb.root])
+        )
+        # only the joints below the root move
+        still = ~model.descendant[limb.segment]
+        assert still[limb.root] and not still[limb.effector]
+        np.testing.assert_allclose(moved[still], joints[still], atol=1e-12)
+        # out of reach: nothing to try
+        far = joints[limb.root] + 1.2 * limb.reach_m * direction
+        assert swing_limb(model, theta, joints, rot, limb, far) is None
+
+
+def test_unexplained_targets_are_far_extrema_then_far_clusters() -> None:
+    # a "mesh": a 0.5 m square of vertices 2 cm apart in the plane z = 0
+    g = np.arange(0.0, 0.501, 0.02)
+    verts = np.array([(x, y, 0.0) for x in g for y in g])
+    extrema = np.array([[0.25, 0.25, 0.01], [0.25, 0.25, 0.40], [0.1, 0.1, 0.2]])
+    cluster = np.array([[0.25, 0.9, 0.0], [0.25, 0.95, 0.0], [0.25, 1.0, 0.0], [0.25, 1.05, 0.0]])
+    specks = np.array([[1.5, 0.0, 0.0], [1.5, 0.03, 0.0]])  # 2 points: below the minimum
+    near = verts[::7] + np.array([0.0, 0.0, 0.03])  # the cloud on the mesh
+    cloud = np.vstack([near, cluster, specks])
+    t = unexplained_targets(verts, extrema, cloud, extremum_m=0.15, cloud_m=0.12, max_targets=2)
+    # the two far extrema, farthest first, then the cluster's tip (farthest from the mesh
+    # centre); the speck pair is too small
+    assert CLUSTER_MIN_POINTS == 3
+    np.testing.assert_allclose(t, [extrema[1], extrema[2], cluster[-1]])
+    one = unexplained_targets(verts, extrema, cloud, extremum_m=0.15, cloud_m=0.12, max_targets=1)
+    np.testing.assert_allclose(one, [extrema[1], cluster[-1]])
+    none = unexplained_targets(
+        verts, extrema[:1], near, extremum_m=0.15, cloud_m=0.12, max_targets=2
+    )
+    assert none.shape == (0, 3)
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"repair_limbs": 1},
+        {"repair_extremum_m": 0.0},
+        {"repair_cloud_m": math.inf},
+        {"repair_margin_m": -0.001},
+        {"repair_targets": 0},
+        {"repair_targets": 1.5},
+    ],
+)
+def test_repair_params_validate(kwargs: dict[str, Any]) -> None:
+    with pytest.raises(ConfigError, match="repair"):
+        TrackerLoopParams(**kwargs)
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Sequence]:
+    folder = tmp_path_factory.mktemp("repair")
+    paths = write_procedural_set(folder, ProceduralParams(seconds=1.0, fps=30.0), names=("walk",))
+    db, _ = build_database([folder], params=DatabaseParams(threshold_m=0.02))
+    seq = synthesize(
+        load_motion(paths[0]),
+        camera_profile("sr4000"),
+        SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0),
+        SensorParams().clean(),
+        SceneParams(),
+        name="walk",
+    )
+    return db, seq
+
+
+@pytest.mark.slow  # renders and tracks a short sequence: a few seconds
+def test_repair_brings_back_a_lost_arm(walk: tuple[PoseDatabase, Sequence]) -> None:
+    """A pose with the right arm swung up and back, its hand 1.3 m off: the repair finds the
+    arm's data unexplained, swings the arm to it and lands near the truth; the right
+    pose itself is left alone."""
+    db, seq = walk
+    assert seq.depth_m is not None and seq.joints_cam is not None
+    tr = Tracker(db, TrackerParams.of(repair_limbs=True))
+    k = 10
+    for i in range(k + 1):
+        tr.step(seq.depth_m[i], seq.background_m, seq.camera)
+    good = tr.prev_theta
+    assert good is not None
+    from posetrack.tracking.tracker import _StageClock
+
+    obs = tr._observe(seq.depth_m[k], seq.background_m, seq.camera, _StageClock())
+    assert not isinstance(obs, int)
+    scene = _Scene(obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, math.nan)
+    right_arm = tr.limbs[1]
+    joints, rot = tr.corr_model.kinematics(good)
+    up = joints[right_arm.root] + right_arm.reach_m * np.array([0.0, 0.7, -0.7]) / math.sqrt(0.98)
+    bad = swing_limb(tr.corr_model, good, joints, rot, right_arm, up)
+    assert bad is not None
+
+    def hand_error_m(theta: np.ndarray) -> float:
+        j, _ = tr.corr_model.kinematics(theta)
+        return float(np.linalg.norm(j[right_arm.effector] - joints[right_arm.effector]))
+
+    assert hand_error_m(bad) > 0.5
+    s_bad = tr._score(bad, scene, temporal=False)
+    fixed, s_fixed = tr._repair(bad, s_bad, scene)
+    assert s_fixed < s_bad
+    assert hand_error_m(fixed) < 0.05  # measured: 4 mm (from 1.3 m)
+    # the tracked pose explains the frame: the repair keeps it as it is
+    s_good = tr._score(good, scene, temporal=False)
+    kept, s_kept = tr._repair(good, s_good, scene)
+    assert s_kept <= s_good
+    assert hand_error_m(kept) < 0.1
