@@ -9,11 +9,16 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 from click.testing import CliRunner
 
 from posetrack.paths import cmu_root
+
+if TYPE_CHECKING:
+    from posetrack.database.store import PoseDatabase
+    from posetrack.io.sequence import Sequence
 
 TESTS = Path(__file__).resolve().parent
 TEST_DATA = TESTS / "data"
@@ -41,3 +46,31 @@ def test_data() -> Path:
 def runner() -> CliRunner:
     """A click test runner."""
     return CliRunner()
+
+
+@pytest.fixture(scope="session")
+def clean_walk(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Sequence]:
+    """A database of the procedural walk and wave (2 s, 30 fps, greedy threshold 2 cm)
+    and the walk rendered at the SR4000 without sensor effects by an actor of the
+    model's own shape: a sequence the database holds."""
+    from posetrack.camera import camera_profile
+    from posetrack.database.build import DatabaseParams, build_database
+    from posetrack.mocap.load import load_motion
+    from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
+    from posetrack.synth.scene import SceneParams
+    from posetrack.synth.sensor import SensorParams
+    from posetrack.synth.synthesize import SynthParams, synthesize
+
+    folder = tmp_path_factory.mktemp("clean_walk")
+    prm = ProceduralParams(seconds=2.0, fps=30.0)
+    paths = write_procedural_set(folder, prm, names=("walk", "wave"))
+    db, _ = build_database([folder], params=DatabaseParams(threshold_m=0.02))
+    seq = synthesize(
+        load_motion(paths[0]),
+        camera_profile("sr4000"),
+        SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0),
+        SensorParams().clean(),
+        SceneParams(),
+        name="walk",
+    )
+    return db, seq

@@ -11,15 +11,9 @@ from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import JOINT_NAMES
 from posetrack.camera import camera_profile
-from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.evaluation.floors import FLOORS, effectors_hidden, effectors_lost, sequence_floors
 from posetrack.io.sequence import Sequence
-from posetrack.mocap.load import load_motion
-from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
-from posetrack.synth.scene import SceneParams
-from posetrack.synth.sensor import SensorParams
-from posetrack.synth.synthesize import SynthParams, synthesize
 
 LH, RH, LF, RF, HD = (
     JOINT_NAMES.index(n) for n in ("left_hand", "right_hand", "left_foot", "right_foot", "head")
@@ -97,26 +91,9 @@ def test_hidden_effectors_radial_depth_off_axis() -> None:
     ]
 
 
-@pytest.fixture(scope="module")
-def walk_setup(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Sequence]:
-    folder = tmp_path_factory.mktemp("floors")
-    prm = ProceduralParams(seconds=2.0, fps=30.0)
-    paths = write_procedural_set(folder, prm, names=("walk", "wave"))
-    db, _ = build_database([folder], params=DatabaseParams(threshold_m=0.02))
-    seq = synthesize(
-        load_motion(paths[0]),
-        camera_profile("sr4000"),
-        SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0),
-        SensorParams().clean(),
-        SceneParams(),
-        name="walk",
-    )
-    return db, seq
-
-
 @pytest.mark.slow  # renders and refines a sequence: about 8 s here
-def test_floors_of_a_sequence_the_database_holds(walk_setup: tuple[PoseDatabase, Sequence]) -> None:
-    db, seq = walk_setup
+def test_floors_of_a_sequence_the_database_holds(clean_walk: tuple[PoseDatabase, Sequence]) -> None:
+    db, seq = clean_walk
     fl = sequence_floors(seq, db)
     f = seq.frame_times_s.shape[0]
     assert set(fl.errors_m) == set(FLOORS)
@@ -147,8 +124,8 @@ def test_floors_of_a_sequence_the_database_holds(walk_setup: tuple[PoseDatabase,
 
 
 @pytest.mark.slow
-def test_floors_need_ground_truth(walk_setup: tuple[PoseDatabase, Sequence]) -> None:
-    db, seq = walk_setup
+def test_floors_need_ground_truth(clean_walk: tuple[PoseDatabase, Sequence]) -> None:
+    db, seq = clean_walk
     gt = ("markers_cam", "marker_visible", "marker_vertex", "marker_names", "joints_cam", "theta")
     bare = dataclasses.replace(
         seq,

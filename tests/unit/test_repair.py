@@ -11,16 +11,9 @@ import pytest
 
 from posetrack.body.mesh import build_mesh
 from posetrack.body.skeleton import JOINT_INDEX, N_DOF, default_skeleton, theta_limits
-from posetrack.camera import camera_profile
-from posetrack.database.build import DatabaseParams, build_database
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence
-from posetrack.mocap.load import load_motion
-from posetrack.mocap.procedural import ProceduralParams, write_procedural_set
-from posetrack.synth.scene import SceneParams
-from posetrack.synth.sensor import SensorParams
-from posetrack.synth.synthesize import SynthParams, synthesize
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.repair import (
     CLUSTER_MIN_POINTS,
@@ -120,28 +113,12 @@ def test_repair_params_validate(kwargs: dict[str, Any]) -> None:
         TrackerLoopParams(**kwargs)
 
 
-@pytest.fixture(scope="module")
-def walk(tmp_path_factory: pytest.TempPathFactory) -> tuple[PoseDatabase, Sequence]:
-    folder = tmp_path_factory.mktemp("repair")
-    paths = write_procedural_set(folder, ProceduralParams(seconds=1.0, fps=30.0), names=("walk",))
-    db, _ = build_database([folder], params=DatabaseParams(threshold_m=0.02))
-    seq = synthesize(
-        load_motion(paths[0]),
-        camera_profile("sr4000"),
-        SynthParams(actor_height_scale=1.0, actor_girth_scale=1.0),
-        SensorParams().clean(),
-        SceneParams(),
-        name="walk",
-    )
-    return db, seq
-
-
 @pytest.mark.slow  # renders and tracks a short sequence: a few seconds
-def test_repair_brings_back_a_lost_arm(walk: tuple[PoseDatabase, Sequence]) -> None:
-    """A pose with the right arm swung up and back, its hand 1.3 m off: the repair finds the
+def test_repair_brings_back_a_lost_arm(clean_walk: tuple[PoseDatabase, Sequence]) -> None:
+    """A pose with the right arm swung up and back, its hand 1.2 m off: the repair finds the
     arm's data unexplained, swings the arm to it and lands near the truth; the right
     pose itself is left alone."""
-    db, seq = walk
+    db, seq = clean_walk
     assert seq.depth_m is not None and seq.joints_cam is not None
     tr = Tracker(db, TrackerParams.of(repair_limbs=True))
     k = 10
@@ -168,7 +145,7 @@ def test_repair_brings_back_a_lost_arm(walk: tuple[PoseDatabase, Sequence]) -> N
     s_bad = tr._score(bad, scene, temporal=False)
     fixed, s_fixed = tr._repair(bad, s_bad, scene)
     assert s_fixed < s_bad
-    assert hand_error_m(fixed) < 0.05  # measured: 4 mm (from 1.3 m)
+    assert hand_error_m(fixed) < 0.05  # measured: 12 mm (from 1.2 m)
     # the tracked pose explains the frame: the repair keeps it as it is
     s_good = tr._score(good, scene, temporal=False)
     kept, s_kept = tr._repair(good, s_good, scene)
