@@ -409,7 +409,10 @@ def _specks(
     keep_area: float,
     inv_fxfy: float,
 ) -> BoolArray:
-    """Step 3, ``"mixed"``: delete the connected pieces of ``mask`` of ``<= max_pixels``.
+    """Step 3, ``"mixed"``: delete the connected pieces of ``mask`` of ``<= max_pixels``,
+    except (``keep_gap > 0``) those whose depths lie on average more than ``keep_gap``
+    in front of ``background`` (a pixel without a background return counts 0) and that
+    cover at least ``keep_area`` m² (a pixel of depth ``d``: ``d² · inv_fxfy``).
 
     Two masked 8-neighbours are connected when their depths differ by at most
     ``tolerance``.  A flood fill from each unvisited pixel (raster order) stops as soon
