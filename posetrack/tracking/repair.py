@@ -38,6 +38,7 @@ from scipy.spatial import cKDTree
 from posetrack.body.rotations import shortest_arc
 from posetrack.body.skeleton import DOF_GROUPS, JOINT_INDEX, N_DOF, group_slice
 from posetrack.tracking.kinematics import SkinModel
+from posetrack.tracking.voting import nearest_vertex_distances
 
 FloatArray = NDArray[np.float64]
 
@@ -144,9 +145,7 @@ def unexplained_targets(
     out: list[FloatArray] = []
     ext = np.asarray(extrema_w, dtype=np.float64)
     if ext.shape[0]:
-        # (k, V) distances, k <= 20: brute force
-        d2 = np.sum(ext * ext, axis=1)[:, None] - 2.0 * ext @ verts.T + np.sum(verts**2, axis=1)
-        d = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+        d = nearest_vertex_distances(ext, verts)
         far = np.flatnonzero(d > extremum_m)
         out.extend(ext[i] for i in far[np.argsort(-d[far], kind="stable")][:max_targets])
     cloud = np.ascontiguousarray(cloud_w, dtype=np.float64)

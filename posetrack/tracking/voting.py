@@ -18,7 +18,14 @@ from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 
-__all__ = ["VoteResult", "cloud_to_mesh", "hypothesis_score", "mesh_to_cloud", "vote"]
+__all__ = [
+    "VoteResult",
+    "cloud_to_mesh",
+    "hypothesis_score",
+    "mesh_to_cloud",
+    "nearest_vertex_distances",
+    "vote",
+]
 
 
 def mesh_to_cloud(corr_vertices_w: NDArray[np.floating], cloud_tree: cKDTree) -> float:
@@ -27,15 +34,24 @@ def mesh_to_cloud(corr_vertices_w: NDArray[np.floating], cloud_tree: cKDTree) ->
     return float(np.mean(d))
 
 
-def cloud_to_mesh(extrema_w: NDArray[np.floating], vertices_w: NDArray[np.floating]) -> float:
-    """Eq. 5: mean distance of the extrema (n, 3) to their nearest mesh vertex (V, 3)."""
-    e = np.asarray(extrema_w, dtype=np.float64)
+def nearest_vertex_distances(
+    points_w: NDArray[np.floating], vertices_w: NDArray[np.floating]
+) -> FloatArray:
+    """Distance of each of a few points (n, 3) to its nearest mesh vertex (V, 3), (n,)
+    metres; brute force, the cheapest for n <= 50 and V ~ 1200."""
+    e = np.asarray(points_w, dtype=np.float64)
     v = np.asarray(vertices_w, dtype=np.float64)
     if e.shape[0] == 0:
-        return 0.0
-    # (n, V) distances; n <= 50 and V ~ 1200, so brute force is cheapest
+        return np.zeros(0)
     d2 = np.sum(e * e, axis=1)[:, None] - 2.0 * e @ v.T + np.sum(v * v, axis=1)[None, :]
-    return float(np.mean(np.sqrt(np.maximum(d2.min(axis=1), 0.0))))
+    out: FloatArray = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+    return out
+
+
+def cloud_to_mesh(extrema_w: NDArray[np.floating], vertices_w: NDArray[np.floating]) -> float:
+    """Eq. 5: mean distance of the extrema (n, 3) to their nearest mesh vertex (V, 3)."""
+    d = nearest_vertex_distances(extrema_w, vertices_w)
+    return float(np.mean(d)) if d.size else 0.0
 
 
 def hypothesis_score(
