@@ -771,16 +771,16 @@ class Tracker:
         )
         if targets.shape[0] == 0:
             return theta, score_m
-        best, best_m = theta, score_m - loop.repair_margin_m
+        best, best_m = theta, score_m
         starts = swings(
             self.corr_model, theta, targets, self.limbs, loop.repair_swings, scene.extrema_w
         )
         for start in starts:
             cand = self._refine(start, scene, self.params.localopt)
             s = self._score(cand, scene, temporal=False)
-            if s < best_m:
+            if s < min(best_m, score_m - loop.repair_margin_m):
                 best, best_m = cand, s
-        return best, min(best_m, score_m)
+        return best, best_m
 
     def _needs_reinit(self, best_m: float) -> bool:
         """Whether the better hypothesis explains the cloud badly (``reinit_*``)."""

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from typing import Any
@@ -150,4 +151,10 @@ def test_repair_brings_back_a_lost_arm(clean_walk: tuple[PoseDatabase, Sequence]
     s_good = tr._score(good, scene, temporal=False)
     kept, s_kept = tr._repair(good, s_good, scene)
     assert s_kept <= s_good
+    # a margin no swing can beat: the pose and its own score come back (not one lowered by
+    # the margin, which would feed the running score level)
+    strict = dataclasses.replace(tr.params.loop, repair_margin_m=10.0)
+    tr.params = dataclasses.replace(tr.params, loop=strict)
+    same, s_same = tr._repair(bad, s_bad, scene)
+    assert same is bad and s_same == s_bad
     assert hand_error_m(kept) < 0.1
