@@ -213,6 +213,7 @@ def _score(seq_path: Path, res_path: Path) -> dict[str, Any]:
         "mean_error_mm": me["mean_error_mm"],
         "median_frame_mm": me["frame_median_mm"],
         "feature_accuracy": fa["share"],
+        "feature_accuracy_first_five": fa["first_five_share"],
         "database_share": vs["database_share"],
         "over_100mm_share": float(over.sum() / max(1, has.sum())),
         "longest_run_over_150mm": _longest_run(has & (frame > RUN_MM)),
@@ -224,6 +225,7 @@ def _score(seq_path: Path, res_path: Path) -> dict[str, Any]:
         "_sum_mm": float(errs.sum()),
         "_n_visible": int(errs.size),
         "_fa": (int(fa["n_correct"]), int(fa["n_frames"])),
+        "_fa5": int(fa["n_correct_first_five"]),
         "_vote": (int(vs["n_database"]), int(vs["n_tracked"])),
         "_over": (int(over.sum()), int(has.sum())),
         "_flipped": int(flipped.sum()),
@@ -236,6 +238,7 @@ def _pool(rows: SequenceABC[dict[str, Any]]) -> dict[str, Any]:
     n = sum(r["_n_visible"] for r in rows)
     fa_ok = sum(r["_fa"][0] for r in rows)
     fa_n = sum(r["_fa"][1] for r in rows)
+    fa5_ok = sum(r["_fa5"] for r in rows)
     v_db = sum(r["_vote"][0] for r in rows)
     v_n = sum(r["_vote"][1] for r in rows)
     o = sum(r["_over"][0] for r in rows)
@@ -244,6 +247,7 @@ def _pool(rows: SequenceABC[dict[str, Any]]) -> dict[str, Any]:
     return {
         "mean_error_mm": s / n if n else None,
         "feature_accuracy": fa_ok / fa_n if fa_n else None,
+        "feature_accuracy_first_five": fa5_ok / fa_n if fa_n else None,
         "database_share": v_db / v_n if v_n else None,
         "over_100mm_share": o / o_n if o_n else None,
         "longest_run_over_150mm": max((r["longest_run_over_150mm"] for r in rows), default=0),
@@ -456,7 +460,8 @@ def _print_summary(data: dict[str, Any]) -> None:
     for mode, d in data["mean_over_seeds"].items():
         parts = [
             f"eq.7 {_fmt(d['mean_error_mm'])} mm",
-            f"feature {_fmt(d['feature_accuracy'], True)}",
+            f"feature {_fmt(d['feature_accuracy'], True)}"
+            f" (first five {_fmt(d['feature_accuracy_first_five'], True)})",
             f"db share {_fmt(d['database_share'], True)}",
             f">100 mm {_fmt(d['over_100mm_share'], True)}",
             f"longest >150 mm run {_fmt(d['longest_run_over_150mm'])}",

@@ -356,12 +356,19 @@ class FeatureMatch:
 
 @dataclass(frozen=True, kw_only=True)
 class FeatureAccuracyCombined(MetricValue):
-    """Feature accuracy over several sequences (:class:`FeatureAccuracy`)."""
+    """Feature accuracy over several sequences (:class:`FeatureAccuracy`).
+
+    ``share`` is measured on the lookup's features (:func:`lookup_features`);
+    ``first_five_share`` on the first five extrema, the paper's features, the same when
+    the tracker's ``feature_gate_m`` is 0.
+    """
 
     share: float | None
     n_frames: int
     n_correct: int
     n_outside_image: int
+    first_five_share: float | None
+    n_correct_first_five: int
 
     def summary(self) -> Mapping[str, object]:
         return {"feature_accuracy": self.share}
@@ -579,6 +586,25 @@ def feature_accuracy(
     n = sum(c is not None for c in correct)
     n_ok = sum(c is True for c in correct)
     return FeatureMatch(n_ok / n if n else None, n, n_ok, tuple(correct))
+
+
+def lookup_features(result: TrackResult) -> FloatArray:
+    """The five extrema each frame's lookup used as its features E⁵_I, camera frame.
+
+    The first five extrema, unless the result records others
+    (``extra["feature_index"]``, the tracker's ``feature_gate_m``).
+
+    Returns
+    -------
+    (F, 5, 3) float64, metres (NaN rows where fewer extrema were found)
+    """
+    ext = np.asarray(result.extrema_cam, dtype=np.float64)
+    idx = result.extra.get("feature_index")
+    if idx is None:
+        return ext[:, :5].copy()
+    sel = np.asarray(idx, dtype=np.int64)
+    out: FloatArray = np.take_along_axis(ext, sel[:, :, None], axis=1)
+    return out
 
 
 def timing_table(
@@ -904,13 +930,16 @@ class FeatureAccuracy(Metric[FeatureAccuracySequence, FeatureAccuracyCombined]):
     def eval_sequence(self, seq: Sequence, result: TrackResult) -> FeatureAccuracySequence:
         tgt, seen, source = end_effector_targets(seq, in_image=False)
         vis = seen & targets_in_image(tgt, seq.camera)
-        fa = feature_accuracy(result.extrema_cam, tgt, vis)
+        fa = feature_accuracy(lookup_features(result), tgt, vis)
+        first = feature_accuracy(result.extrema_cam, tgt, vis)
         return FeatureAccuracySequence(
             share=fa.share,
             n_frames=fa.n_frames,
             n_correct=fa.n_correct,
             targets=source,
             n_outside_image=int((seen.all(axis=1) & ~vis.all(axis=1)).sum()),
+            first_five_share=first.share,
+            n_correct_first_five=first.n_correct,
         )
 
     def combine(
@@ -918,11 +947,14 @@ class FeatureAccuracy(Metric[FeatureAccuracySequence, FeatureAccuracyCombined]):
     ) -> FeatureAccuracyCombined:
         n = sum(d.n_frames for d in per_sequence)
         ok = sum(d.n_correct for d in per_sequence)
+        ok5 = sum(d.n_correct_first_five for d in per_sequence)
         return FeatureAccuracyCombined(
             share=ok / n if n else None,
             n_frames=n,
             n_correct=ok,
             n_outside_image=sum(d.n_outside_image for d in per_sequence),
+            first_five_share=ok5 / n if n else None,
+            n_correct_first_five=ok5,
         )
 
 

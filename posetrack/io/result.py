@@ -120,6 +120,7 @@ RESULT_LAYOUT = Layout(
         dataset("extra/heading_rad", ("F",), "float64", required=False, accept=_ANY, unit="rad"),
         dataset("extra/cloud_scale", ("F",), "float64", required=False, accept=_ANY),
         dataset("extra/localopt_iterations", ("F",), "int64", required=False, accept=_ANY),
+        dataset("extra/feature_index", ("F", 5), "int64", required=False, accept=("integer",)),
     ),
 )
 
@@ -330,6 +331,15 @@ def _read(chk: CheckedFile, p: Path) -> TrackResult:
     extra = chk.group("extra")
     if "n_points" in extra and (extra["n_points"] < 0).any():
         raise ResultError(p, "dataset 'extra/n_points' holds a negative count")
+    if "feature_index" in extra:
+        fi, n_ext = extra["feature_index"], arrays["extrema"].shape[1]
+        bad = np.flatnonzero(((fi < 0) | (fi >= n_ext)).any(axis=1))
+        if bad.size:
+            raise ResultError(
+                p,
+                f"dataset 'extra/feature_index', frame {int(bad[0])}: an index outside "
+                f"the {n_ext} extrema",
+            )
     return TrackResult(
         sequence_name=chk.text("sequence_name"),
         sequence_file=chk.text("sequence_file"),

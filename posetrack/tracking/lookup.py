@@ -61,6 +61,7 @@ __all__ = [
     "lookup_candidates",
     "neutral_pose",
     "pose_in_world",
+    "select_features",
     "tau_permutations",
 ]
 
@@ -341,6 +342,60 @@ def lookup(
         n_candidates=1,
     )
     return found[0] if found else None
+
+
+def select_features(
+    extrema_w: NDArray[np.floating],
+    predicted_w: NDArray[np.floating],
+    gate_m: float,
+) -> IntArray:
+    """Choose the lookup's five features among a frame's extrema by predicted end effectors.
+
+    The paper's features are the first five geodesic extrema.  A hand held against the
+    body is geodesically close to the centre, so the shoulders or the knees come before
+    it, though it is among the first 20.  Here each predicted end effector takes the
+    extremum nearest to it when that is within ``gate_m`` (one to one, least total
+    distance: :func:`scipy.optimize.linear_sum_assignment`); the end effectors without
+    one take the earliest extrema not taken, so a gate of 0 gives the first five.
+
+    Parameters
+    ----------
+    extrema_w : (K, 3) float, K >= 5
+        The frame's extrema in order of extraction, metres (finite).
+    predicted_w : (5, 3) float
+        Where the end effectors are expected (e.g. the previous pose's), same frame.
+    gate_m : float
+        Largest distance at which an extremum is taken for an end effector, metres.
+
+    Returns
+    -------
+    (5,) int64
+        Indices into ``extrema_w``, increasing (order of extraction).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> e = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [4, 0, 0], [9, 0, 0.]])
+    >>> p = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0], [9.1, 0, 0]])
+    >>> select_features(e, p, 0.2).tolist(), select_features(e, p, 0.0).tolist()
+    ([0, 1, 2, 3, 5], [0, 1, 2, 3, 4])
+    """
+    from scipy.optimize import linear_sum_assignment
+
+    e = np.asarray(extrema_w, dtype=np.float64)
+    p = np.asarray(predicted_w, dtype=np.float64)
+    if e.ndim != 2 or e.shape[0] < 5 or e.shape[1] != 3 or p.shape != (5, 3):
+        raise ValueError(
+            f"need (K >= 5, 3) extrema and (5, 3) predictions, got {e.shape}, {p.shape}"
+        )
+    d = np.linalg.norm(e[:, None, :] - p[None, :, :], axis=-1)  # (K, 5)
+    # inside the gate the distance counts; outside, a cost above the sum of five gated
+    # pairs (so the most effectors are matched) that grows with the extraction rank,
+    # so that the unmatched ones take the earliest extrema left
+    far = 5.0 * gate_m + 1.0 + 1e-3 * np.arange(e.shape[0], dtype=np.float64)[:, None]
+    cost = np.where(d <= gate_m, d, far)
+    rows, _ = linear_sum_assignment(cost)
+    return np.sort(rows.astype(np.int64))
 
 
 def _permutations(

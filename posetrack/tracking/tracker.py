@@ -58,6 +58,7 @@ from posetrack.tracking.lookup import (
     LookupResult,
     lookup_candidates,
     neutral_pose,
+    select_features,
 )
 from posetrack.tracking.prepare import PrepParams, prepare
 from posetrack.tracking.repair import limb_table, swings, unexplained_targets
@@ -65,6 +66,7 @@ from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_
 from posetrack.tracking.voting import hypothesis_score
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
 Mode = Literal["hybrid", "local", "db"]
 
 __all__ = ["FrameOutput", "Tracker", "TrackerLoopParams", "TrackerParams", "track_sequence"]
@@ -188,6 +190,25 @@ class TrackerLoopParams:
         Swing the legs as well as the arms (arms only, with 4 swings: seeds 0-1 / 2-3
         57.0 / 57.6 mm, within noise of all four limbs' 56.7 / 57.1; it helps kick_sr4000
         and hurts kick_kinect1).
+    feature_gate_m : float
+        **[choice]** How the lookup's five features ``E⁵_I`` are chosen among the 20
+        extrema, metres.  0: the first five geodesic extrema (the paper).  Positive
+        (default 0.2): when the previous frame was tracked, each end effector where the
+        final poses predict it (the previous one's, moved on at the velocity of the two
+        previous ones when both were tracked) takes the nearest extremum within this
+        distance, one to one, and the others the earliest extrema left
+        (:func:`~posetrack.tracking.lookup.select_features`).  A hand hanging against
+        the hip is geodesically near the centre, so shoulders and knees come before it
+        although it is among the 20 (on the standard suite, seed 0, 47 % of the wrong
+        first-five extrema sit at a shoulder, 30 % at a knee).  The database hypothesis
+        is then looked up from both the chosen and the first five and the better refined
+        pose kept (:meth:`Tracker._db_hypothesis`); the first frame and the
+        re-initialisation's prior-free lookups use the first five, which do not depend
+        on a track that may be lost.  The result records the chosen extrema
+        (``extra["feature_index"]``), and feature accuracy is measured on them.
+        Standard suite, hybrid: feature accuracy 41 → 63 % (first five: 41 %), eq. 7
+        seeds 0-1 / 2-3 57.1 / 56.4 → 55.9 / 56.9 mm (noise level; the walks 4-6 mm
+        better), local-optimisation iterations +9 %.
     """
 
     mode: Mode = "hybrid"
@@ -211,6 +232,7 @@ class TrackerLoopParams:
     repair_margin_m: float = 0.003
     repair_swings: int = 3
     repair_legs: bool = True
+    feature_gate_m: float = 0.2
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -263,6 +285,9 @@ class TrackerLoopParams:
         v = self.repair_margin_m
         if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
             raise ConfigError(f"tracker repair_margin_m must be >= 0 and finite, got {v!r}")
+        v = self.feature_gate_m
+        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
+            raise ConfigError(f"tracker feature_gate_m must be >= 0 and finite, got {v!r}")
         for name in ("repair_targets", "repair_swings"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -321,6 +346,7 @@ class FrameOutput:
     heading_rad: float
     centroid_w: FloatArray  # (3,) the cloud's centroid (the centre of the cloud scaling)
     iterations: int = 0  # local-optimisation iterations spent on the frame (all refinements)
+    feature_index: IntArray = field(default_factory=lambda: np.arange(5, dtype=np.int64))
 
 
 @dataclass(frozen=True, eq=False)
@@ -347,6 +373,7 @@ class _Scene:
     cloud_w: FloatArray
     centroid_w: FloatArray
     raw_heading_rad: float  # this frame's own plane fit (NaN when none), before smoothing
+    features_w: FloatArray  # (5, 3) the lookup's features E⁵_I (extrema chosen for it)
 
 
 class _StageClock:
@@ -499,7 +526,15 @@ class Tracker:
         clock.lap("local_opt")
         heading, raw_heading = self._heading(obs.cloud_w, theta_loc, restart)
         clock.lap("prep")
-        scene = _Scene(obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, raw_heading)
+        feat = self._feature_index(obs, restart)
+        scene = _Scene(
+            obs.extrema_w[: obs.k],
+            obs.tree,
+            obs.cloud_w,
+            obs.centroid_w,
+            raw_heading,
+            obs.extrema_w[feat],
+        )
         chosen = (
             self._initialise(scene, heading, clock)
             if restart
@@ -509,7 +544,7 @@ class Tracker:
             return self._untracked(clock.ms, obs.n_points)
         winner, final, vote_m = chosen
         clock.lap("voting")
-        self._remember(final, obs.extrema_w[:5])
+        self._remember(final, scene.features_w)
         return FrameOutput(
             theta=final.copy(),
             tracked=True,
@@ -521,6 +556,7 @@ class Tracker:
             heading_rad=float(heading),
             centroid_w=np.asarray(obs.centroid_w, dtype=np.float64).copy(),
             iterations=self._iterations,
+            feature_index=feat,
         )
 
     # --- the parts of a frame ---------------------------------------------------------
@@ -553,6 +589,16 @@ class Tracker:
         if k < 5:
             return n
         return _Observation(cloud, tree, frame.centroid_w, ext_w, k)
+
+    def _feature_index(self, obs: _Observation, restart: bool) -> IntArray:
+        """Which of the frame's extrema are the lookup's features (``feature_gate_m``)."""
+        gate = self.params.loop.feature_gate_m
+        if restart or gate <= 0.0 or self.prev_theta is None:
+            return np.arange(5, dtype=np.int64)
+        predicted = self.ee_model.skin(self.prev_theta)
+        if self.prev2_theta is not None:  # constant velocity of the end effectors
+            predicted = 2.0 * predicted - self.ee_model.skin(self.prev2_theta)
+        return select_features(obs.extrema_w[: obs.k], predicted, gate)
 
     def _local_hypothesis(self, obs: _Observation) -> FloatArray | None:
         """θ^LocOpt_t: the previous pose refined against this frame (§3.1); none in db mode."""
@@ -623,8 +669,26 @@ class Tracker:
     def _db_hypothesis(
         self, scene: _Scene, heading: float, clock: _StageClock
     ) -> FloatArray | None:
-        """θ^DB_t: one lookup under eq. 1's permutations, refined (§3.3)."""
+        """θ^DB_t: one lookup under eq. 1's permutations, refined (§3.3).
+
+        When the features were chosen by the prediction (``feature_gate_m``) and differ
+        from the first five extrema, the first five are looked up as well, which do not
+        depend on a track that may be wrong; if the two lookups give different poses,
+        both are refined and the one with the better eq. 4 + eq. 5 score is θ^DB_t.
+        """
         found = self._lookup(scene, heading, previous=True, n=1)
+        if found and not np.array_equal(scene.features_w, scene.extrema_w[:5]):
+            first5 = replace(scene, features_w=scene.extrema_w[:5])
+            other = self._lookup(first5, heading, previous=True, n=1)
+            clock.lap("lookup")
+            if other and other[0].index != found[0].index:
+                thetas = [
+                    self._refine(c[0].theta_w, scene, self.db_localopt) for c in (found, other)
+                ]
+                clock.lap("local_opt")
+                scores = [self._score(t, scene, temporal=False) for t in thetas]
+                clock.lap("voting")
+                return thetas[int(np.argmin(scores))]
         clock.lap("lookup")
         if not found:
             return None
@@ -668,7 +732,7 @@ class Tracker:
         prev = self.prev_theta if previous else None
         return lookup_candidates(
             self.index,
-            scene.extrema_w[:5],
+            scene.features_w if previous else scene.extrema_w[:5],
             scene.centroid_w,
             heading,
             self.params.lookup,
@@ -1024,6 +1088,7 @@ def _assemble(
             "heading_rad": np.array([o.heading_rad for o in outs], dtype=np.float64),
             "cloud_scale": np.full(f, scale),
             "localopt_iterations": np.array([o.iterations for o in outs], dtype=np.int64),
+            "feature_index": np.array([o.feature_index for o in outs], dtype=np.int64),
         },
         config=config,
         provenance=provenance,

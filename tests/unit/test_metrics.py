@@ -199,6 +199,8 @@ def test_feature_accuracy_excludes_frames_with_a_target_outside_the_image() -> N
         "n_frames": 2,
         "n_correct": 2,
         "n_outside_image": 1,
+        "first_five_share": 1.0,
+        "n_correct_first_five": 2,
         "targets": "markers",
     }
 

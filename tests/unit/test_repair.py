@@ -131,7 +131,9 @@ def test_repair_brings_back_a_lost_arm(clean_walk: tuple[PoseDatabase, Sequence]
 
     obs = tr._observe(seq.depth_m[k], seq.background_m, seq.camera, _StageClock())
     assert not isinstance(obs, int)
-    scene = _Scene(obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, math.nan)
+    scene = _Scene(
+        obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, math.nan, obs.extrema_w[:5]
+    )
     right_arm = tr.limbs[1]
     joints, rot = tr.corr_model.kinematics(good)
     up = joints[right_arm.root] + right_arm.reach_m * np.array([0.0, 0.7, -0.7]) / math.sqrt(0.98)

@@ -302,7 +302,8 @@ def test_the_result_writer_writes_the_layout(tmp_path: Path) -> None:
         extrema_cam=np.zeros((f, 20, 3)), tracked=np.ones(f, bool),
         timing_ms=np.zeros((f, len(STAGES))),
         extra={"n_points": np.zeros(f, np.int64), "heading_rad": np.zeros(f),
-               "cloud_scale": np.ones(f), "localopt_iterations": np.zeros(f, np.int64)},
+               "cloud_scale": np.ones(f), "localopt_iterations": np.zeros(f, np.int64),
+               "feature_index": np.tile(np.arange(5), (f, 1))},
         sequence_sha256="0" * 64,
     )  # fmt: skip
     write_result(res, tmp_path / "r.h5")
