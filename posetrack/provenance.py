@@ -26,6 +26,7 @@ from posetrack import __version__
 
 __all__ = [
     "file_sha256",
+    "finite_numbers",
     "git_revision",
     "json_default",
     "make_provenance",
@@ -147,6 +148,28 @@ def to_json(value: object, *, indent: int | None = 1, finite: bool = False) -> s
         allow_nan=not finite,
         default=functools.partial(json_default, finite=finite),
     )
+
+
+def finite_numbers(value: Any) -> Any:
+    """A copy of a record (dicts, lists, tuples, scalars) with every non-finite float
+    spelled as TOML spells it, ``"inf"``, ``"-inf"`` or ``"nan"``.
+
+    Configuration values may be infinite (``[prep] max_range_m = inf``); strict JSON
+    has no such number, and result files refuse ``Infinity`` in their attributes.
+
+    Examples
+    --------
+    >>> finite_numbers({"a": [1.0, float("inf")], "b": (float("-inf"), "x", 2)})
+    {'a': [1.0, 'inf'], 'b': ['-inf', 'x', 2]}
+    """
+    if isinstance(value, dict):
+        return {k: finite_numbers(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_numbers(v) for v in value]
+    if isinstance(value, float | np.floating) and not math.isfinite(float(value)):
+        f = float(value)
+        return "nan" if math.isnan(f) else ("inf" if f > 0 else "-inf")
+    return value
 
 
 def json_default(o: object, *, finite: bool = False) -> object:

@@ -46,7 +46,7 @@ from posetrack.errors import ConfigError
 from posetrack.io.result import STAGES, TrackResult
 from posetrack.io.sequence import Sequence, SequenceReader
 from posetrack.progress import Progress, report
-from posetrack.provenance import file_sha256
+from posetrack.provenance import file_sha256, finite_numbers
 from posetrack.raster import rasterize, zbuffer_to_depth
 from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
@@ -324,12 +324,15 @@ class TrackerParams:
     def as_record(self) -> dict[str, Any]:
         """The parameters as results record them (``config["tracker"]``): the loop's
         fields, then one table per stage, as the ``[tracker]`` table and the stage tables
-        of a configuration file."""
+        of a configuration file.  A non-finite number is spelled as TOML spells it
+        (``"inf"``: :func:`~posetrack.provenance.finite_numbers`), which strict JSON can
+        hold."""
         out = asdict(self.loop)
         for f in fields(self):
             if f.name != "loop":
                 out[f.name] = asdict(getattr(self, f.name))
-        return out
+        record: dict[str, Any] = finite_numbers(out)
+        return record
 
 
 @dataclass(frozen=True)

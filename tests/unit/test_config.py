@@ -57,3 +57,37 @@ def test_missing_file(tmp_path: Path) -> None:
 def test_ints_accepted_for_floats() -> None:
     p = params_from_mapping(DatabaseParams, {"threshold_m": 1}, where="x")
     assert p.threshold_m == 1.0 and isinstance(p.threshold_m, float)
+
+
+def test_an_infinite_value_is_recorded_so_that_results_stay_readable(tmp_path: Path) -> None:
+    """``[prep] max_range_m = inf`` (no range limit) is a valid configuration; results
+    record it as "inf", which strict JSON holds, so the result file reads back and a
+    report's JSON can be written."""
+    import math
+
+    import numpy as np
+
+    from posetrack.body.skeleton import N_DOF
+    from posetrack.io.result import STAGES, TrackResult, read_result, write_result
+    from posetrack.provenance import to_json
+
+    p = tmp_path / "c.toml"
+    p.write_text("[prep]\nmax_range_m = inf\n[viewdir]\ntorso_radius_m = 0.2\n")
+    params = load_config(p).tracker_params
+    assert math.isinf(params.prep.max_range_m)
+    record = params.as_record()
+    assert record["prep"]["max_range_m"] == "inf"
+    assert record["viewdir"]["torso_radius_m"] == 0.2  # finite numbers stay numbers
+    f = 2
+    res = TrackResult(
+        sequence_name="s", sequence_file="s.h5", mode="hybrid", resolution="full",
+        theta=np.zeros((f, N_DOF)), joints_cam=np.zeros((f, 20, 3)),
+        markers_cam=np.zeros((f, 2, 3)), winner=np.zeros(f, np.int8), vote_m=np.zeros((f, 2)),
+        extrema_cam=np.zeros((f, 20, 3)), tracked=np.ones(f, bool),
+        timing_ms=np.zeros((f, len(STAGES))), config={"tracker": record},
+        sequence_sha256="0" * 64,
+    )  # fmt: skip
+    write_result(res, tmp_path / "r.h5")
+    back = read_result(tmp_path / "r.h5")
+    assert back.config["tracker"]["prep"]["max_range_m"] == "inf"
+    assert '"max_range_m": "inf"' in to_json(back.config, indent=None, finite=True)
