@@ -46,6 +46,7 @@ __all__ = [
     "CLUSTER_LINK_M",
     "CLUSTER_MIN_POINTS",
     "Limb",
+    "leg_exchanges",
     "limb_table",
     "swing_limb",
     "swings",
@@ -300,3 +301,72 @@ def swing_limb(
     delta[limb.dof_start : limb.dof_start + 3] = g.T @ shortest_arc(to_effector, to_target)
     out: FloatArray = model.apply_update(np.asarray(theta, dtype=np.float64), delta)
     return out
+
+
+#: The dof groups of the legs, left then right (hip, knee, ankle).
+_LEG_GROUPS = (
+    ("left_hip", "right_hip"),
+    ("left_knee", "right_knee"),
+    ("left_ankle", "right_ankle"),
+)
+
+
+def leg_exchanges(
+    model: SkinModel,
+    theta: NDArray[np.floating],
+    limbs: tuple[Limb, ...],
+    lower: NDArray[np.floating],
+    upper: NDArray[np.floating],
+) -> list[FloatArray]:
+    """Poses with the legs exchanged, for a track that has taken one leg for the other.
+
+    Seen from the side, or in a jump, the two legs look alike in a depth image; a track
+    that has put the left leg where the right one is keeps it there, since the local
+    optimisation cannot pass one leg through the other.  Two exchanges are offered:
+
+    1. **Mirrored legs**: each leg takes the other's joint angles mirrored through the
+       body's sagittal plane (:func:`~posetrack.body.mirror.mirror_theta`), so that a
+       stride (one foot forward) becomes the other foot forward.
+    2. **Exchanged feet**: the knees and ankles exchange their angles, then each hip is
+       turned (:func:`swing_limb`) so that its foot points at where the other foot was.
+
+    Parameters
+    ----------
+    model : SkinModel
+        The tracker's model (for the kinematics).
+    theta : (42,) float
+        The pose.
+    limbs : tuple of Limb
+        :func:`limb_table` of the model (left arm, right arm, left leg, right leg).
+    lower, upper : (42,) float
+        Joint limits; the poses are clipped to them.
+
+    Returns
+    -------
+    list of (42,) float64
+        The mirrored-legs pose, then the exchanged-feet pose.
+    """
+    from posetrack.body.mirror import mirror_theta
+
+    t = np.asarray(theta, dtype=np.float64)
+    mirrored = mirror_theta(t)
+    one = t.copy()
+    for pair in _LEG_GROUPS:
+        for g in pair:
+            one[group_slice(g)] = mirrored[group_slice(g)]
+    two = t.copy()
+    for left, right in _LEG_GROUPS[1:]:
+        sl, sr = group_slice(left), group_slice(right)
+        two[sl], two[sr] = t[sr], t[sl]
+    two = np.clip(two, lower, upper)
+    joints, _ = model.kinematics(t)
+    left_leg, right_leg = limbs[2], limbs[3]
+    for limb, target in (
+        (left_leg, joints[right_leg.effector]),
+        (right_leg, joints[left_leg.effector]),
+    ):
+        j, rot = model.kinematics(two)
+        turned = swing_limb(model, two, j, rot, limb, target)
+        if turned is not None:
+            two = turned
+    return [np.clip(one, lower, upper), two]

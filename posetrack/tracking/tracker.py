@@ -61,7 +61,7 @@ from posetrack.tracking.lookup import (
     select_features,
 )
 from posetrack.tracking.prepare import PrepParams, prepare
-from posetrack.tracking.repair import limb_table, swings, unexplained_targets
+from posetrack.tracking.repair import leg_exchanges, limb_table, swings, unexplained_targets
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
 from posetrack.tracking.voting import hypothesis_score
 
@@ -209,6 +209,19 @@ class TrackerLoopParams:
         Standard suite, hybrid: feature accuracy 41 → 63 % (first five: 41 %), eq. 7
         seeds 0-1 / 2-3 57.1 / 56.4 → 55.9 / 56.9 mm (noise level; the walks 4-6 mm
         better), local-optimisation iterations +9 %.
+    swap_legs : bool
+        **[choice]** Hybrid mode only: after the limb repair, the legs exchanged
+        (:func:`~posetrack.tracking.repair.leg_exchanges`: mirrored leg angles, or the
+        feet exchanged by turning the hips); the one of the two that scores better as it
+        is gets refined and is kept when it scores ``repair_margin_m`` better by eq. 4
+        + eq. 5.  Seen from the side or in a jump the legs look alike, and a track that
+        took one for the other kept them so: on the standard suite (seeds 0-1, with
+        ``feature_gate_m``) the feet sat nearer the other foot's truth (by 15 cm
+        summed) in 10.4 % of the frames, which carried 23 % of the joint error (jumps
+        38-55 % of their frames, kick_sr4000 30-43 %); with the exchange 5.9 %.  Eq. 7,
+        seeds 0-1 / 2-3: 55.9 / 56.9 → 53.8 / 55.6 mm; one more refinement per frame
+        (local-optimisation iterations 34 → 40 per frame).  Refining both exchanges
+        gave 52.7 / 55.4 for twice the cost.  False: the paper's tracker.
     """
 
     mode: Mode = "hybrid"
@@ -233,6 +246,7 @@ class TrackerLoopParams:
     repair_swings: int = 3
     repair_legs: bool = True
     feature_gate_m: float = 0.2
+    swap_legs: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -285,6 +299,8 @@ class TrackerLoopParams:
         v = self.repair_margin_m
         if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
             raise ConfigError(f"tracker repair_margin_m must be >= 0 and finite, got {v!r}")
+        if not isinstance(self.swap_legs, bool):
+            raise ConfigError(f"tracker swap_legs must be true or false, got {self.swap_legs!r}")
         v = self.feature_gate_m
         if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
             raise ConfigError(f"tracker feature_gate_m must be >= 0 and finite, got {v!r}")
@@ -821,6 +837,10 @@ class Tracker:
             clock.lap("voting")
             final, raw_best = self._repair(final, raw_best, scene)
             clock.lap("local_opt")
+        if prm.loop.mode == "hybrid" and prm.loop.swap_legs:
+            clock.lap("voting")
+            final, raw_best = self._swap_legs(final, raw_best, scene)
+            clock.lap("local_opt")
         self._track_level(raw_best)
         return winner, final, (s_loc, s_db)
 
@@ -848,6 +868,20 @@ class Tracker:
             if s < min(best_m, score_m - loop.repair_margin_m):
                 best, best_m = cand, s
         return best, best_m
+
+    def _swap_legs(
+        self, theta: FloatArray, score_m: float, scene: _Scene
+    ) -> tuple[FloatArray, float]:
+        """The legs exchanged (``swap_legs``): of the two exchanges of
+        :func:`~posetrack.tracking.repair.leg_exchanges` the one that scores better as it
+        is is refined, and kept when it beats ``theta`` by ``repair_margin_m``."""
+        starts = leg_exchanges(self.corr_model, theta, self.limbs, self.theta_lo, self.theta_hi)
+        first = [self._score(t, scene, temporal=False) for t in starts]
+        cand = self._refine(starts[int(np.argmin(first))], scene, self.params.localopt)
+        s = self._score(cand, scene, temporal=False)
+        if s < score_m - self.params.loop.repair_margin_m:
+            return cand, s
+        return theta, score_m
 
     def _needs_reinit(self, best_m: float) -> bool:
         """Whether the better hypothesis explains the cloud badly (``reinit_*``)."""

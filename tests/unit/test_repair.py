@@ -11,18 +11,25 @@ import numpy as np
 import pytest
 
 from posetrack.body.mesh import build_mesh
-from posetrack.body.skeleton import JOINT_INDEX, N_DOF, default_skeleton, theta_limits
+from posetrack.body.skeleton import JOINT_INDEX, N_DOF, default_skeleton, group_slice, theta_limits
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.repair import (
     CLUSTER_MIN_POINTS,
+    leg_exchanges,
     limb_table,
     swing_limb,
     unexplained_targets,
 )
-from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, _Scene
+from posetrack.tracking.tracker import (
+    Tracker,
+    TrackerLoopParams,
+    TrackerParams,
+    _Scene,
+    _StageClock,
+)
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +83,41 @@ def test_a_swung_limb_points_at_its_target_and_nothing_else_moves(model: SkinMod
         assert swing_limb(model, theta, joints, rot, limb, far) is None
 
 
+def test_leg_exchanges_put_each_foot_where_the_other_was(model: SkinModel) -> None:
+    """A stride (left foot forward, right knee bent) at the origin, facing the camera: the
+    mirrored legs put each foot at the other's mirror image through the sagittal plane,
+    the exchanged feet at the other's place; the upper body does not move."""
+    lo, hi = theta_limits()
+    theta = np.zeros(N_DOF)
+    theta[:3] = (0.0, 0.95, 0.0)
+    theta[group_slice("left_hip")] = (-0.5, 0.0, 0.05)
+    theta[group_slice("right_hip")] = (0.3, 0.1, 0.0)
+    theta[group_slice("left_knee")] = (0.2,)
+    theta[group_slice("right_knee")] = (0.7,)
+    limbs = limb_table(model)
+    before, _ = model.kinematics(theta)
+    mirrored, exchanged = leg_exchanges(model, theta, limbs, lo, hi)
+    lf, rf = JOINT_INDEX["left_foot"], JOINT_INDEX["right_foot"]
+    flip = np.array([-1.0, 1.0, 1.0])  # the sagittal plane is x = 0 here
+    a, _ = model.kinematics(mirrored)
+    np.testing.assert_allclose(a[lf], before[rf] * flip, atol=1e-9)
+    np.testing.assert_allclose(a[rf], before[lf] * flip, atol=1e-9)
+    b, _ = model.kinematics(exchanged)
+    assert np.linalg.norm(b[lf] - before[rf]) < 0.03
+    assert np.linalg.norm(b[rf] - before[lf]) < 0.03
+    legs = {
+        JOINT_INDEX[n] for n in JOINT_INDEX if n.split("_")[-1] in ("hip", "knee", "ankle", "foot")
+    }
+    upper = [j for j in range(len(before)) if j not in legs]
+    for pose in (a, b):
+        np.testing.assert_allclose(pose[upper], before[upper], atol=1e-12)
+    for t in (mirrored, exchanged):
+        assert ((t >= lo) & (t <= hi)).all()
+    # exchanging twice gives the stride back
+    again, _ = leg_exchanges(model, mirrored, limbs, lo, hi)
+    np.testing.assert_allclose(again, theta, atol=1e-12)
+
+
 def test_unexplained_targets_are_far_extrema_then_far_clusters() -> None:
     # a "mesh": a 0.5 m square of vertices 2 cm apart in the plane z = 0
     g = np.arange(0.0, 0.501, 0.02)
@@ -114,26 +156,31 @@ def test_repair_params_validate(kwargs: dict[str, Any]) -> None:
         TrackerLoopParams(**kwargs)
 
 
-@pytest.mark.slow  # renders and tracks a short sequence: a few seconds
-def test_repair_brings_back_a_lost_arm(clean_walk: tuple[PoseDatabase, Sequence]) -> None:
-    """A pose with the right arm swung up and back, its hand 1.2 m off: the repair finds the
-    arm's data unexplained, swings the arm to it and lands near the truth; the right
-    pose itself is left alone."""
+def _tracked_frame(
+    clean_walk: tuple[PoseDatabase, Sequence], k: int, **loop: Any
+) -> tuple[Tracker, np.ndarray, _Scene]:
+    """A tracker run over the clean walk's frames 0 … k, its pose of frame k and the
+    scene (cloud, extrema) of frame k that hypotheses are scored against."""
     db, seq = clean_walk
-    assert seq.depth_m is not None and seq.joints_cam is not None
-    tr = Tracker(db, TrackerParams.of(repair_limbs=True))
-    k = 10
+    assert seq.depth_m is not None
+    tr = Tracker(db, TrackerParams.of(**loop))
     for i in range(k + 1):
         tr.step(seq.depth_m[i], seq.background_m, seq.camera)
-    good = tr.prev_theta
-    assert good is not None
-    from posetrack.tracking.tracker import _StageClock
-
+    assert tr.prev_theta is not None
     obs = tr._observe(seq.depth_m[k], seq.background_m, seq.camera, _StageClock())
     assert not isinstance(obs, int)
     scene = _Scene(
         obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, math.nan, obs.extrema_w[:5]
     )
+    return tr, tr.prev_theta, scene
+
+
+@pytest.mark.slow  # renders and tracks a short sequence: a few seconds
+def test_repair_brings_back_a_lost_arm(clean_walk: tuple[PoseDatabase, Sequence]) -> None:
+    """A pose with the right arm swung up and back, its hand 1.2 m off: the repair finds the
+    arm's data unexplained, swings the arm to it and lands near the truth; the right
+    pose itself is left alone."""
+    tr, good, scene = _tracked_frame(clean_walk, 10, repair_limbs=True)
     right_arm = tr.limbs[1]
     joints, rot = tr.corr_model.kinematics(good)
     up = joints[right_arm.root] + right_arm.reach_m * np.array([0.0, 0.7, -0.7]) / math.sqrt(0.98)
@@ -160,3 +207,33 @@ def test_repair_brings_back_a_lost_arm(clean_walk: tuple[PoseDatabase, Sequence]
     same, s_same = tr._repair(bad, s_bad, scene)
     assert same is bad and s_same == s_bad
     assert hand_error_m(kept) < 0.1
+
+
+@pytest.mark.slow  # tracks a few frames of a rendered walk
+def test_swap_legs_mends_a_track_that_took_one_leg_for_the_other(
+    clean_walk: tuple[PoseDatabase, Sequence],
+) -> None:
+    """The walk's tracked pose with its legs exchanged (feet 20+ cm off): the exchange
+    brings the feet back within a few centimetres; the right pose is left alone."""
+    tr, good, scene = _tracked_frame(clean_walk, 14, swap_legs=True)
+    lf, rf = JOINT_INDEX["left_foot"], JOINT_INDEX["right_foot"]
+    joints, _ = tr.corr_model.kinematics(good)
+    s_good = tr._score(good, scene, temporal=False)
+    bad = leg_exchanges(tr.corr_model, good, tr.limbs, tr.theta_lo, tr.theta_hi)[1]
+    jb, _ = tr.corr_model.kinematics(bad)
+    assert np.linalg.norm(jb[lf] - joints[lf]) > 0.2  # a stride: the feet are apart
+    s_bad = tr._score(bad, scene, temporal=False)
+    assert s_bad > s_good + 0.01
+    mended, s = tr._swap_legs(bad, s_bad, scene)
+    jm, _ = tr.corr_model.kinematics(mended)
+    assert s < s_bad - 0.01
+    assert np.linalg.norm(jm[lf] - joints[lf]) < 0.06
+    assert np.linalg.norm(jm[rf] - joints[rf]) < 0.06
+    same, s_same = tr._swap_legs(good, s_good, scene)
+    np.testing.assert_array_equal(same, good)
+    assert s_same == s_good
+
+
+def test_swap_legs_is_validated() -> None:
+    with pytest.raises(ConfigError, match="swap_legs"):
+        TrackerLoopParams(swap_legs=1)  # type: ignore[arg-type]
