@@ -218,10 +218,16 @@ class TrackerLoopParams:
         took one for the other kept them so: on the standard suite (seeds 0-1, with
         ``feature_gate_m``) the feet sat nearer the other foot's truth (by 15 cm
         summed) in 10.4 % of the frames, which carried 23 % of the joint error (jumps
-        38-55 % of their frames, kick_sr4000 30-43 %); with the exchange 5.9 %.  Eq. 7,
-        seeds 0-1 / 2-3: 55.9 / 56.9 → 53.8 / 55.6 mm; one more refinement per frame
-        (local-optimisation iterations 34 → 40 per frame).  Refining both exchanges
-        gave 52.7 / 55.4 for twice the cost.  False: the paper's tracker.
+        38-55 % of their frames, kick_sr4000 30-43 %); with the exchange 5.7 %.  Eq. 7,
+        seeds 0-1 / 2-3: 55.9 / 56.9 → 52.7 / 54.5 mm (with ``swap_screen_m``).
+        Refining both exchanges gave 52.7 / 55.4 for two refinements per frame.  False:
+        the paper's tracker.
+    swap_screen_m : float
+        The exchange is refined only when, as it is, it scores at most this much worse
+        than the pose (eq. 4 + eq. 5, metres; ``inf``: always).  Where the legs are
+        told apart, the exchanged pose is far worse and is not refined: 0.01 refines it
+        in about one frame in eight (local-optimisation iterations 34.1 → 34.8 per
+        frame, against 39.6 refining it always, which measured 53.8 / 55.6 mm).
     """
 
     mode: Mode = "hybrid"
@@ -247,6 +253,7 @@ class TrackerLoopParams:
     repair_legs: bool = True
     feature_gate_m: float = 0.2
     swap_legs: bool = True
+    swap_screen_m: float = 0.01
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -301,6 +308,9 @@ class TrackerLoopParams:
             raise ConfigError(f"tracker repair_margin_m must be >= 0 and finite, got {v!r}")
         if not isinstance(self.swap_legs, bool):
             raise ConfigError(f"tracker swap_legs must be true or false, got {self.swap_legs!r}")
+        v = self.swap_screen_m
+        if isinstance(v, bool) or not (isinstance(v, int | float) and v >= 0):  # inf allowed
+            raise ConfigError(f"tracker swap_screen_m must be >= 0, got {v!r}")
         v = self.feature_gate_m
         if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
             raise ConfigError(f"tracker feature_gate_m must be >= 0 and finite, got {v!r}")
@@ -874,9 +884,12 @@ class Tracker:
     ) -> tuple[FloatArray, float]:
         """The legs exchanged (``swap_legs``): of the two exchanges of
         :func:`~posetrack.tracking.repair.leg_exchanges` the one that scores better as it
-        is is refined, and kept when it beats ``theta`` by ``repair_margin_m``."""
+        is is refined, unless it scores more than ``swap_screen_m`` worse than ``theta``,
+        and kept when it then beats ``theta`` by ``repair_margin_m``."""
         starts = leg_exchanges(self.corr_model, theta, self.limbs, self.theta_lo, self.theta_hi)
         first = [self._score(t, scene, temporal=False) for t in starts]
+        if min(first) > score_m + self.params.loop.swap_screen_m:
+            return theta, score_m  # the legs as they are explain the cloud far better
         cand = self._refine(starts[int(np.argmin(first))], scene, self.params.localopt)
         s = self._score(cand, scene, temporal=False)
         if s < score_m - self.params.loop.repair_margin_m:

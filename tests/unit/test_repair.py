@@ -237,3 +237,7 @@ def test_swap_legs_mends_a_track_that_took_one_leg_for_the_other(
 def test_swap_legs_is_validated() -> None:
     with pytest.raises(ConfigError, match="swap_legs"):
         TrackerLoopParams(swap_legs=1)  # type: ignore[arg-type]
+    for bad in (-0.01, math.nan, True):
+        with pytest.raises(ConfigError, match="swap_screen_m"):
+            TrackerLoopParams(swap_screen_m=bad)
+    assert TrackerLoopParams(swap_screen_m=math.inf).swap_screen_m == math.inf
