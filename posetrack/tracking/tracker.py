@@ -15,8 +15,10 @@ runs before the lookup); the first frame refines several database candidates and
 the best by eq. 4 + eq. 5 (``restart_candidates``); a frame whose better hypothesis
 still explains the cloud badly is re-initialised from such candidates
 (``reinit_vote_m``); limbs are swung towards the data the final pose leaves unexplained
-(``repair_limbs``, :mod:`posetrack.tracking.repair`); the vote can take a temporal term
-(``temporal_weight``, off).
+(``repair_limbs``, :mod:`posetrack.tracking.repair`) and the legs exchanged where the
+track may have taken one for the other (``swap_legs``); the lookup's five features are
+the extrema nearest the predicted end effectors (``feature_gate_m``), looked up beside
+the first five; the vote can take a temporal term (``temporal_weight``, off).
 
 Modes (the paper's ablations, Fig. 5): ``hybrid`` as above; ``local``: local
 optimisation from the previous pose only (the database initialises the first frame);
