@@ -177,13 +177,16 @@ def test_reinitialisation_recovers_a_lost_track(
     turn_setup: tuple[PoseDatabase, Path, Sequence],
 ) -> None:
     """Previous poses that are wrong everywhere (moved, turned, random limbs): the two
-    hypotheses explain the cloud badly, and the re-initialisation recovers."""
+    hypotheses explain the cloud badly, and the re-initialisation recovers.  The leg
+    exchange is off in both trackers: with random limbs it mends such a frame as well
+    (measured: 6-12 mm in four of five cases without the re-initialisation)."""
     db, path, _ = turn_setup
     seq = read_sequence(path)
     assert seq.depth_m is not None
     lo, hi = theta_limits()
-    on = Tracker(db, TrackerParams())
-    off = Tracker(db, TrackerParams.of(reinit_vote_m=0.0, reinit_margin_m=0.0))
+    alone = {"swap_legs": False}
+    on = Tracker(db, TrackerParams.of(**alone))
+    off = Tracker(db, TrackerParams.of(reinit_vote_m=0.0, reinit_margin_m=0.0, **alone))
     errors: dict[bool, list[float]] = {True: [], False: []}
     for seed in range(1, 6):
         rng = np.random.default_rng(seed)
