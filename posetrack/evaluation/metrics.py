@@ -930,8 +930,10 @@ class FeatureAccuracy(Metric[FeatureAccuracySequence, FeatureAccuracyCombined]):
     def eval_sequence(self, seq: Sequence, result: TrackResult) -> FeatureAccuracySequence:
         tgt, seen, source = end_effector_targets(seq, in_image=False)
         vis = seen & targets_in_image(tgt, seq.camera)
-        fa = feature_accuracy(lookup_features(result), tgt, vis)
         first = feature_accuracy(result.extrema_cam, tgt, vis)
+        idx = result.extra.get("feature_index")
+        chosen = idx is not None and bool((np.asarray(idx) != np.arange(5)).any())
+        fa = feature_accuracy(lookup_features(result), tgt, vis) if chosen else first
         return FeatureAccuracySequence(
             share=fa.share,
             n_frames=fa.n_frames,

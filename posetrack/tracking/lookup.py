@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from posetrack.body.mesh import BodyMesh, build_mesh
@@ -380,8 +381,6 @@ def select_features(
     >>> select_features(e, p, 0.2).tolist(), select_features(e, p, 0.0).tolist()
     ([0, 1, 2, 3, 5], [0, 1, 2, 3, 4])
     """
-    from scipy.optimize import linear_sum_assignment
-
     e = np.asarray(extrema_w, dtype=np.float64)
     p = np.asarray(predicted_w, dtype=np.float64)
     if e.ndim != 2 or e.shape[0] < 5 or e.shape[1] != 3 or p.shape != (5, 3):

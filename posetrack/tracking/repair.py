@@ -35,6 +35,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
+from posetrack.body.mirror import mirror_theta
 from posetrack.body.rotations import shortest_arc
 from posetrack.body.skeleton import DOF_GROUPS, JOINT_INDEX, N_DOF, group_slice
 from posetrack.tracking.kinematics import SkinModel
@@ -346,8 +347,6 @@ def leg_exchanges(
     list of (42,) float64
         The mirrored-legs pose, then the exchanged-feet pose.
     """
-    from posetrack.body.mirror import mirror_theta
-
     t = np.asarray(theta, dtype=np.float64)
     mirrored = mirror_theta(t)
     one = t.copy()

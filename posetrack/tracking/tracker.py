@@ -291,31 +291,25 @@ class TrackerLoopParams:
             )
         if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
             raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
-        if not isinstance(self.repair_legs, bool):
-            raise ConfigError(
-                f"tracker repair_legs must be true or false, got {self.repair_legs!r}"
-            )
-        if not isinstance(self.repair_limbs, bool):
-            raise ConfigError(
-                f"tracker repair_limbs must be true or false, got {self.repair_limbs!r}"
-            )
-        for name in ("repair_extremum_m", "repair_cloud_m"):
+        for name in ("repair_legs", "repair_limbs", "swap_legs"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not (
-                isinstance(v, int | float) and math.isfinite(v) and v > 0
-            ):
-                raise ConfigError(f"tracker {name} must be positive and finite, got {v!r}")
-        v = self.repair_margin_m
-        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-            raise ConfigError(f"tracker repair_margin_m must be >= 0 and finite, got {v!r}")
-        if not isinstance(self.swap_legs, bool):
-            raise ConfigError(f"tracker swap_legs must be true or false, got {self.swap_legs!r}")
-        v = self.swap_screen_m
-        if isinstance(v, bool) or not (isinstance(v, int | float) and v >= 0):  # inf allowed
-            raise ConfigError(f"tracker swap_screen_m must be >= 0, got {v!r}")
-        v = self.feature_gate_m
-        if isinstance(v, bool) or not (isinstance(v, int | float) and math.isfinite(v) and v >= 0):
-            raise ConfigError(f"tracker feature_gate_m must be >= 0 and finite, got {v!r}")
+            if not isinstance(v, bool):
+                raise ConfigError(f"tracker {name} must be true or false, got {v!r}")
+        for name, positive, finite in (
+            ("repair_extremum_m", True, True),
+            ("repair_cloud_m", True, True),
+            ("repair_margin_m", False, True),
+            ("feature_gate_m", False, True),
+            ("swap_screen_m", False, False),  # inf: always refine
+        ):
+            v = getattr(self, name)
+            ok = not isinstance(v, bool) and isinstance(v, int | float)
+            ok = ok and (v > 0 if positive else v >= 0) and (math.isfinite(v) or not finite)
+            if not ok:
+                bound = "positive" if positive else ">= 0"
+                raise ConfigError(
+                    f"tracker {name} must be {bound}{' and finite' if finite else ''}, got {v!r}"
+                )
         for name in ("repair_targets", "repair_swings"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
