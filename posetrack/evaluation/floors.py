@@ -57,6 +57,7 @@ from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.localopt import refine
 from posetrack.tracking.prepare import prepare
 from posetrack.tracking.tracker import TrackerParams
+from posetrack.tracking.voting import OcclusionMap
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
@@ -257,14 +258,17 @@ def sequence_floors(
         at = joints_w[k, eff] if cloud.shape[0] == 0 else c + s * (joints_w[k, eff] - c)
         lost[k] = effectors_lost(at, tree, ~hidden[k], lost_radius_m)
         if frame.cloud_w.shape[0] >= prm.loop.min_points:
-            errors["refine_truth"][k] = err(refine(fit[k], tree, cloud, corr, lo).theta, k)
+            occ = None  # what the tracker's refinements leave out (``refine_occlusion``)
+            if prm.loop.refine_occlusion:
+                occ = OcclusionMap.of_frame(frame, prep.cloud_scale, prm.loop.occlusion_margin_m)
+            errors["refine_truth"][k] = err(refine(fit[k], tree, cloud, corr, lo, occ).theta, k)
             start = fit[max(k - 1, 0)]
-            errors["refine_previous"][k] = err(refine(start, tree, cloud, corr, lo).theta, k)
+            errors["refine_previous"][k] = err(refine(start, tree, cloud, corr, lo, occ).theta, k)
             th = db.theta[int(cov.nearest[k])].copy()
             th[3] = fit[k, 3]
             th[0:3] = 0.0
             th[0:3] = fit_joints[k, 0] - forward_kinematics(th, skel)[0][0]
-            errors["refine_database"][k] = err(refine(th, tree, cloud, corr, db_lo).theta, k)
+            errors["refine_database"][k] = err(refine(th, tree, cloud, corr, db_lo, occ).theta, k)
         if progress is not None:
             progress(k + 1, f)
     return SequenceFloors(seq.name, errors, hidden, lost)

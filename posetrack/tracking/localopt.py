@@ -84,6 +84,7 @@ from scipy.spatial import cKDTree
 from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_slice
 from posetrack.errors import ConfigError
 from posetrack.tracking.kinematics import SkinModel
+from posetrack.tracking.voting import OcclusionMap
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -548,6 +549,7 @@ def refine(
     cloud_w: NDArray[np.floating],
     model: SkinModel,
     params: LocalOptParams | None = None,
+    occlusion: OcclusionMap | None = None,
 ) -> LocalOptResult:
     """Refine a pose against a point cloud (paper §3.1; strategy in the module docstring).
 
@@ -563,6 +565,10 @@ def refine(
         Kinematic tables of the body model; its vertex subset is the correspondence set
         C_χ (:meth:`posetrack.tracking.kinematics.SkinModel.build`).
     params : LocalOptParams, optional
+    occlusion : OcclusionMap, optional
+        Vertices hidden behind the observed surface
+        (:meth:`~posetrack.tracking.voting.OcclusionMap.hidden`) take no correspondence,
+        as back-facing ones do: the surface in front of them is another body part's.
 
     Returns
     -------
@@ -613,11 +619,16 @@ def refine(
             cost=float("nan"),
             empty_cloud=cloud.shape[0] == 0,
         )
-    return _levenberg_marquardt(th0, cloud_tree, cloud, model, prm)
+    return _levenberg_marquardt(th0, cloud_tree, cloud, model, prm, occlusion)
 
 
 def _levenberg_marquardt(
-    th0: FloatArray, cloud_tree: cKDTree, cloud: FloatArray, model: SkinModel, prm: LocalOptParams
+    th0: FloatArray,
+    cloud_tree: cKDTree,
+    cloud: FloatArray,
+    model: SkinModel,
+    prm: LocalOptParams,
+    occlusion: OcclusionMap | None,
 ) -> LocalOptResult:
     """The iterations of :func:`refine` on a non-empty cloud (inputs already checked)."""
     lam = prior_weights(prm)
@@ -633,6 +644,8 @@ def _levenberg_marquardt(
     theta = th0.copy()
     verts, normals, jac = model.skin_jacobian(theta)
     vis = _facing(verts, normals, min_cos, vis_on)
+    if occlusion is not None:
+        vis &= ~occlusion.hidden(verts)
     dist, idx = _query(cloud_tree, verts, vis, taus[0])
     e = np.zeros(N_DOF)
     mu = float(prm.damping)
@@ -662,6 +675,8 @@ def _levenberg_marquardt(
         cand = model.apply_update(theta, delta)
         c_verts, c_normals, c_jac = model.skin_jacobian(cand)
         c_vis = _facing(c_verts, c_normals, min_cos, vis_on)
+        if occlusion is not None:
+            c_vis &= ~occlusion.hidden(c_verts)
         # the candidate's cost uses the current mask; its own mask is needed if accepted
         c_dist, c_idx = _query(cloud_tree, c_verts, vis | c_vis, tau)
         c_e = model.difference(cand, th0)

@@ -18,7 +18,9 @@ still explains the cloud badly is re-initialised from such candidates
 (``repair_limbs``, :mod:`posetrack.tracking.repair`) and the legs exchanged where the
 track may have taken one for the other (``swap_legs``); the lookup's five features are
 the extrema nearest the predicted end effectors (``feature_gate_m``), looked up beside
-the first five; the vote can take a temporal term (``temporal_weight``, off).
+the first five; the vote's eq. 4 counts what the observed surface hides as explained and
+the local optimisation leaves it out (``vote_occlusion``, ``refine_occlusion``); the vote
+can take a temporal term (``temporal_weight``, off).
 
 Modes (the paper's ablations, Fig. 5): ``hybrid`` as above; ``local``: local
 optimisation from the previous pose only (the database initialises the first frame);
@@ -65,7 +67,7 @@ from posetrack.tracking.lookup import (
 from posetrack.tracking.prepare import PrepParams, prepare
 from posetrack.tracking.repair import leg_exchanges, limb_table, swings, unexplained_targets
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
-from posetrack.tracking.voting import hypothesis_score
+from posetrack.tracking.voting import OcclusionMap, hypothesis_score
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -134,9 +136,13 @@ class TrackerLoopParams:
         the current heading, refine them, and keep the best of all by the same score
         (the candidates are scored with the neutral prior instead of the previous pose,
         which is what went wrong).  0 turns it off (the paper).  Hybrid mode only.  The
-        default 0.095 m: on the standard suite the winner's sum has a median of 60–84 mm
-        in frames tracked within 50 mm, and 88 % of the frames above 95 mm are over
-        100 mm off.
+        default 0.06 m, with ``vote_occlusion``: on the standard suite (seeds 0-1) the
+        winner's sum has a median of 42 mm (10th-90th percentile 36-53 mm) in frames
+        tracked within 50 mm; 15 % of the frames score above 60 mm and a third of
+        those are over 100 mm off (above 95 mm, the default without
+        ``vote_occlusion``: 2 % of the frames).  Eq. 7 at 0.05 / 0.06 / 0.07 m:
+        47.0 / 47.7 / 48.9 mm, local-optimisation iterations per frame 48.9 / 37.7 /
+        33.9.
     reinit_margin_m : float
         **[choice]** Re-initialise as well when the better hypothesis scores more than
         this (metres) above the sequence's running level of the final pose's score (an
@@ -230,6 +236,29 @@ class TrackerLoopParams:
         told apart, the exchanged pose is far worse and is not refined: 0.01 refines it
         in about one frame in eight (local-optimisation iterations 34.1 → 34.8 per
         frame, against 39.6 refining it always, which measured 53.8 / 55.6 mm).
+    vote_occlusion : bool
+        **[choice]** Eq. 4 counts a C_χ vertex that lies behind the observed surface at
+        its pixel (by more than ``occlusion_margin_m``) as explained
+        (:class:`~posetrack.tracking.voting.OcclusionMap`).  The camera cannot see it,
+        so no data speaks against it; the paper's eq. 4 charges it the distance to the
+        nearest cloud point, which is large for an arm stretched out behind the body
+        (and for the body's own back), so the score preferred poses that put a hidden
+        limb into the visible data.  On kick_sr4000 (seed 0, frames 47-59) the tracked
+        pose, 235 mm off, scored 70-85 mm and the true pose refined 80-95 mm; with the
+        occlusion the true pose scores best.  Eq. 7, seeds 0-1 / 2-3: 52.7 / 54.5 →
+        51.1 / 51.5 mm; with ``reinit_vote_m`` 0.06 (the scores are lower) 48.9 / 50.7.
+        False: the paper's eq. 4.
+    occlusion_margin_m : float
+        How far behind the observed surface a vertex must lie to count as hidden,
+        metres (the sensor's noise and the median filter blur the surface).  Eq. 7
+        (seeds 0-1) at 0.035 / 0.05 / 0.08 m: 47.2 / 47.7 / 48.8 mm (2-3: 47.6 / 47.1 at
+        0.035 / 0.05).
+    refine_occlusion : bool
+        **[choice]** The local optimisation leaves out vertices hidden behind the
+        observed surface as it leaves out back-facing ones: the surface in front of a
+        hand held behind the torso is the torso, which pulled the hand into it.  Eq. 7,
+        seeds 0-1 / 2-3: 48.9 / 50.7 → 47.7 / 47.1 mm; feature accuracy 65.5 → 66.9 %.
+        False: every facing vertex takes its nearest point (the paper).
     """
 
     mode: Mode = "hybrid"
@@ -242,7 +271,7 @@ class TrackerLoopParams:
     restart_both_signs: bool = False
     restart_screen_iterations: int = 2
     restart_refine_top: int = 2
-    reinit_vote_m: float = 0.095
+    reinit_vote_m: float = 0.06
     reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
     predict_weight: float = 0.0
@@ -256,6 +285,9 @@ class TrackerLoopParams:
     feature_gate_m: float = 0.2
     swap_legs: bool = True
     swap_screen_m: float = 0.01
+    vote_occlusion: bool = True
+    occlusion_margin_m: float = 0.05
+    refine_occlusion: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -291,7 +323,8 @@ class TrackerLoopParams:
             )
         if not (math.isfinite(self.temporal_weight) and self.temporal_weight >= 0.0):
             raise ConfigError(f"tracker temporal_weight must be >= 0, got {self.temporal_weight}")
-        for name in ("repair_legs", "repair_limbs", "swap_legs"):
+        flags = ("repair_legs", "repair_limbs", "swap_legs", "vote_occlusion", "refine_occlusion")
+        for name in flags:
             v = getattr(self, name)
             if not isinstance(v, bool):
                 raise ConfigError(f"tracker {name} must be true or false, got {v!r}")
@@ -301,6 +334,7 @@ class TrackerLoopParams:
             ("repair_margin_m", False, True),
             ("feature_gate_m", False, True),
             ("swap_screen_m", False, False),  # inf: always refine
+            ("occlusion_margin_m", False, True),
         ):
             v = getattr(self, name)
             ok = not isinstance(v, bool) and isinstance(v, int | float)
@@ -383,6 +417,7 @@ class _Observation:
     centroid_w: FloatArray  # (3,)
     extrema_w: FloatArray  # (20, 3), NaN rows where fewer were found
     k: int  # extrema found (>= 5)
+    occlusion: OcclusionMap | None  # what the surface hides (``vote_occlusion``)
     n_points: int = field(init=False)
 
     def __post_init__(self) -> None:
@@ -399,6 +434,7 @@ class _Scene:
     centroid_w: FloatArray
     raw_heading_rad: float  # this frame's own plane fit (NaN when none), before smoothing
     features_w: FloatArray  # (5, 3) the lookup's features E⁵_I (extrema chosen for it)
+    occlusion: OcclusionMap | None  # eq. 4 counts hidden vertices as explained
 
 
 class _StageClock:
@@ -559,6 +595,7 @@ class Tracker:
             obs.centroid_w,
             raw_heading,
             obs.extrema_w[feat],
+            obs.occlusion,
         )
         chosen = (
             self._initialise(scene, heading, clock)
@@ -613,7 +650,11 @@ class Tracker:
         clock.lap("extrema")
         if k < 5:
             return n
-        return _Observation(cloud, tree, frame.centroid_w, ext_w, k)
+        loop = self.params.loop
+        occ = None
+        if loop.vote_occlusion or loop.refine_occlusion:
+            occ = OcclusionMap.of_frame(frame, self.prep.cloud_scale, loop.occlusion_margin_m)
+        return _Observation(cloud, tree, frame.centroid_w, ext_w, k, occ)
 
     def _feature_index(self, obs: _Observation, restart: bool) -> IntArray:
         """Which of the frame's extrema are the lookup's features (``feature_gate_m``)."""
@@ -630,7 +671,7 @@ class Tracker:
         if self.params.loop.mode == "db":
             return None
         start = self._predicted_start()
-        return self._refine_on(start, obs.tree, obs.cloud_w, self.params.localopt)
+        return self._refine_on(start, obs.tree, obs.cloud_w, self.params.localopt, obs.occlusion)
 
     def _heading(
         self, cloud_w: FloatArray, theta_loc: FloatArray | None, restart: bool
@@ -681,7 +722,8 @@ class Tracker:
     def _score(self, theta: FloatArray, scene: _Scene, temporal: bool) -> float:
         """Eq. 4 + eq. 5 of a pose, plus the temporal term when asked."""
         verts = self.all_model.skin(theta)
-        sc = hypothesis_score(verts[self.corr_ids], verts, scene.extrema_w, scene.tree)
+        occ = scene.occlusion if self.params.loop.vote_occlusion else None
+        sc = hypothesis_score(verts[self.corr_ids], verts, scene.extrema_w, scene.tree, occ)
         w = self.params.loop.temporal_weight
         if temporal and w > 0.0 and self.prev_joints is not None:
             pred = self.prev_joints
@@ -800,14 +842,20 @@ class Tracker:
 
     def _refine(self, theta: FloatArray, scene: _Scene, params: LocalOptParams) -> FloatArray:
         """Local optimisation of one pose against this frame's cloud (§3.1)."""
-        return self._refine_on(theta, scene.tree, scene.cloud_w, params)
+        return self._refine_on(theta, scene.tree, scene.cloud_w, params, scene.occlusion)
 
     def _refine_on(
-        self, theta: FloatArray, tree: cKDTree, cloud_w: FloatArray, params: LocalOptParams
+        self,
+        theta: FloatArray,
+        tree: cKDTree,
+        cloud_w: FloatArray,
+        params: LocalOptParams,
+        occlusion: OcclusionMap | None,
     ) -> FloatArray:
         """:func:`~posetrack.tracking.localopt.refine`, counting the iterations spent."""
         self._iterations += params.iterations
-        return refine(theta, tree, cloud_w, self.corr_model, params).theta
+        occ = occlusion if self.params.loop.refine_occlusion else None
+        return refine(theta, tree, cloud_w, self.corr_model, params, occ).theta
 
     def _vote_frame(
         self, scene: _Scene, heading: float, theta_loc: FloatArray | None, clock: _StageClock

@@ -16,9 +16,12 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from posetrack.tracking.prepare import PreparedFrame
+
 FloatArray = NDArray[np.float64]
 
 __all__ = [
+    "OcclusionMap",
     "VoteResult",
     "cloud_to_mesh",
     "hypothesis_score",
@@ -28,9 +31,83 @@ __all__ = [
 ]
 
 
-def mesh_to_cloud(corr_vertices_w: NDArray[np.floating], cloud_tree: cKDTree) -> float:
-    """Eq. 4: mean distance of the C_χ vertices (n, 3) to their nearest cloud point."""
-    d, _ = cloud_tree.query(np.asarray(corr_vertices_w, dtype=np.float64), k=1, workers=1)
+@dataclass(frozen=True, eq=False)
+class OcclusionMap:
+    """Where the prepared frame's surface hides what lies behind it.
+
+    Attributes
+    ----------
+    depth_z : (h, w) float64
+        The foreground's depth along the optical axis at each pixel of the prepared
+        image, metres (camera frame, not scaled by ``cloud_scale``); ``inf`` where no
+        foreground point was kept.
+    fx, fy, cx, cy : float
+        The prepared image's intrinsics, pixels.
+    centroid_w : (3,) float64
+        The centre of the cloud scaling, frame ``W``.
+    scale : float
+        ``prep.cloud_scale``: the cloud was scaled about ``centroid_w`` by this.
+    margin_m : float
+        A point counts as hidden when it lies more than this behind the surface.
+    """
+
+    depth_z: FloatArray
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    centroid_w: FloatArray
+    scale: float
+    margin_m: float
+
+    @classmethod
+    def of_frame(cls, frame: PreparedFrame, cloud_scale: float, margin_m: float) -> OcclusionMap:
+        """The map of a prepared frame (:func:`posetrack.tracking.prepare.prepare`) whose
+        cloud was scaled by ``cloud_scale`` about its centroid."""
+        cam = frame.camera
+        return cls(
+            np.where(frame.mask, frame.points_cam[..., 2], np.inf),
+            float(cam.fx),
+            float(cam.fy),
+            float(cam.cx),
+            float(cam.cy),
+            np.asarray(frame.centroid_w, dtype=np.float64),
+            float(cloud_scale),
+            float(margin_m),
+        )
+
+    def hidden(self, points_w: NDArray[np.floating]) -> NDArray[np.bool_]:
+        """Which points (n, 3), frame ``W`` (scaled as the cloud), lie behind the
+        observed surface at their pixel by more than ``margin_m``: (n,) bool."""
+        p = np.asarray(points_w, dtype=np.float64)
+        c = self.centroid_w
+        p = c + (p - c) / self.scale  # back to the camera's metric frame
+        z = -p[:, 2]
+        h, w = self.depth_z.shape
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.rint(self.fx * p[:, 0] / z + self.cx)
+            v = np.rint(-self.fy * p[:, 1] / z + self.cy)
+        inside = (z > 0.0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+        out = np.zeros(p.shape[0], dtype=bool)
+        i = np.flatnonzero(inside)
+        out[i] = self.depth_z[v[i].astype(np.int64), u[i].astype(np.int64)] < z[i] - self.margin_m
+        return out
+
+
+def mesh_to_cloud(
+    corr_vertices_w: NDArray[np.floating],
+    cloud_tree: cKDTree,
+    occlusion: OcclusionMap | None = None,
+) -> float:
+    """Eq. 4: mean distance of the C_χ vertices (n, 3) to their nearest cloud point.
+
+    With ``occlusion``, a vertex hidden behind the observed surface counts as explained
+    (distance 0): the camera cannot see it, so no data contradicts it.
+    """
+    pts = np.asarray(corr_vertices_w, dtype=np.float64)
+    d, _ = cloud_tree.query(pts, k=1, workers=1)
+    if occlusion is not None:
+        d = np.where(occlusion.hidden(pts), 0.0, d)
     return float(np.mean(d))
 
 
@@ -59,6 +136,7 @@ def hypothesis_score(
     vertices_w: NDArray[np.floating],
     extrema_w: NDArray[np.floating],
     cloud_tree: cKDTree,
+    occlusion: OcclusionMap | None = None,
 ) -> float:
     """Eq. 4 + eq. 5 of one posed model, metres (smaller explains the cloud better).
 
@@ -72,8 +150,10 @@ def hypothesis_score(
         The frame's geodesic extrema (up to 20), frame W.
     cloud_tree : cKDTree
         kd-tree over the frame's cloud.
+    occlusion : OcclusionMap, optional
+        Count C_χ vertices hidden behind the observed surface as explained (eq. 4).
     """
-    return mesh_to_cloud(corr_w, cloud_tree) + cloud_to_mesh(extrema_w, vertices_w)
+    return mesh_to_cloud(corr_w, cloud_tree, occlusion) + cloud_to_mesh(extrema_w, vertices_w)
 
 
 @dataclass(frozen=True)

@@ -163,7 +163,7 @@ def test_the_tracker_takes_its_features_near_the_predicted_effectors(
     # the database hypothesis: the better refined pose of the two lookups.  One of them is
     # made to return the pose turned round (a wrong pose that refinement cannot mend)
     feat = tr._feature_index(stolen, restart=False)
-    scene = _Scene(ext, obs.tree, obs.cloud_w, obs.centroid_w, math.nan, ext[feat])
+    scene = _Scene(ext, obs.tree, obs.cloud_w, obs.centroid_w, math.nan, ext[feat], obs.occlusion)
     heading = float(tr.prev_theta[3]) if tr.prev_theta is not None else 0.0
     real_lookup = tr._lookup
     right = real_lookup(scene, heading, previous=True, n=1)[0]

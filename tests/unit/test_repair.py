@@ -170,7 +170,13 @@ def _tracked_frame(
     obs = tr._observe(seq.depth_m[k], seq.background_m, seq.camera, _StageClock())
     assert not isinstance(obs, int)
     scene = _Scene(
-        obs.extrema_w[: obs.k], obs.tree, obs.cloud_w, obs.centroid_w, math.nan, obs.extrema_w[:5]
+        obs.extrema_w[: obs.k],
+        obs.tree,
+        obs.cloud_w,
+        obs.centroid_w,
+        math.nan,
+        obs.extrema_w[:5],
+        obs.occlusion,
     )
     return tr, tr.prev_theta, scene
 

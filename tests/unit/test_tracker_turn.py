@@ -88,8 +88,16 @@ def test_the_heading_follows_a_full_turn(turn_setup: tuple[PoseDatabase, Path, S
     assert seq.theta is not None
     gt_turn = np.unwrap(seq.theta[:, 3])
     assert gt_turn[-1] - gt_turn[0] > np.deg2rad(340.0)  # the rendered body does turn once
+    # the paper's heading rule, and the paper's eq. 4 and local optimisation: counting
+    # hidden points as explained lets the vote and the re-initialisation mend a body
+    # turned away so that the camera rule alone is no longer seen
     paper = TrackerParams(
-        loop=TrackerLoopParams(restart_candidates=1, restart_both_signs=False),
+        loop=TrackerLoopParams(
+            restart_candidates=1,
+            restart_both_signs=False,
+            vote_occlusion=False,
+            refine_occlusion=False,
+        ),
         viewdir=ViewDirParams(heading_sign="camera"),
     )
     res_paper = track_sequence(path, db, paper)
@@ -225,9 +233,11 @@ def test_screening_refines_few_candidates_in_full_and_still_recovers(
     calls: list[int] = []
     real = tracker_module.refine
 
-    def counting(theta0: Any, tree: Any, cloud: Any, model: Any, params: Any) -> Any:
+    def counting(
+        theta0: Any, tree: Any, cloud: Any, model: Any, params: Any, occlusion: Any = None
+    ) -> Any:
         calls.append(params.iterations)
-        return real(theta0, tree, cloud, model, params)
+        return real(theta0, tree, cloud, model, params, occlusion)
 
     monkeypatch.setattr(tracker_module, "refine", counting)
     lo, hi = theta_limits()

@@ -1,0 +1,140 @@
+"""What the observed surface hides: eq. 4 and the local optimisation leave it alone."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+from test_localopt import _front_cloud, _true_pose
+
+from posetrack.body.mesh import build_mesh
+from posetrack.body.skeleton import JOINT_NAMES, default_skeleton, forward_kinematics
+from posetrack.errors import ConfigError
+from posetrack.tracking.kinematics import SkinModel
+from posetrack.tracking.localopt import refine
+from posetrack.tracking.tracker import TrackerLoopParams
+from posetrack.tracking.voting import OcclusionMap, hypothesis_score, mesh_to_cloud
+
+
+def _map(
+    depth_z: np.ndarray, *, scale: float = 1.0, centroid: object = (0.0, 0.0, -3.0)
+) -> OcclusionMap:
+    h, w = depth_z.shape
+    return OcclusionMap(
+        depth_z, 2.0, 2.0, (w - 1) / 2.0, (h - 1) / 2.0, np.array(centroid), scale, 0.05
+    )
+
+
+def _w(x: float, y: float, z_cam: float) -> list[float]:
+    """A camera-frame point (x right, y down, z forward) in the tracker frame W."""
+    return [x, -y, -z_cam]
+
+
+def test_hidden_by_hand() -> None:
+    # 5 × 7 image, f = 2 px, centre (3, 2): the three left columns see a surface at 2 m
+    depth = np.full((5, 7), np.inf)
+    depth[:, :3] = 2.0
+    occ = _map(depth)
+    pts = np.array(
+        [
+            _w(-1.0, 0.0, 3.0),  # u = rint(2·(−1)/3 + 3) = 2: 1 m behind the surface
+            _w(-1.0, 0.0, 2.03),  # u = 2, but only 3 cm behind (margin 5 cm)
+            _w(-1.0, 0.0, 1.5),  # u = 2 (rint 1.67), in front of the surface
+            _w(1.0, 0.0, 3.0),  # u = 4: no foreground at its pixel
+            _w(-100.0, 0.0, 3.0),  # outside the image
+            _w(-1.0, 0.0, -3.0),  # behind the camera
+            _w(-1.0, 10.0, 3.0),  # v = rint(2·10/3 + 2) = 9: below the image
+        ]
+    )
+    np.testing.assert_array_equal(occ.hidden(pts), [True, False, False, False, False, False, False])
+
+
+def test_hidden_undoes_the_cloud_scaling() -> None:
+    depth = np.full((5, 7), np.inf)
+    depth[:, :3] = 2.0
+    c = np.array([0.2, 0.1, -2.5])
+    pts = np.array([_w(-1.0, 0.0, 3.0), _w(-0.9, 0.0, 2.1), _w(0.6, 0.3, 2.6)])
+    scaled = c + 1.2 * (pts - c)  # as the prepared cloud is scaled about its centroid
+    plain = _map(depth, centroid=c).hidden(pts)
+    np.testing.assert_array_equal(plain, [True, True, False])
+    np.testing.assert_array_equal(_map(depth, scale=1.2, centroid=c).hidden(scaled), plain)
+    # without undoing it, the second point (10 cm behind the surface) would be 2 cm behind
+    assert not np.array_equal(_map(depth, centroid=c).hidden(scaled), plain)
+
+
+def test_eq4_counts_hidden_vertices_as_explained() -> None:
+    depth = np.full((5, 7), np.inf)
+    depth[:, :3] = 2.0
+    occ = _map(depth)
+    cloud = np.array([_w(-1.0, 0.0, 2.0)])
+    tree = cKDTree(cloud)
+    hidden = _w(-1.0, 0.0, 3.0)  # 1 m behind the cloud point
+    seen = _w(1.0, 0.0, 3.0)  # sqrt(2² + 1²) from it, over background
+    corr = np.array([hidden, seen])
+    assert mesh_to_cloud(corr, tree) == pytest.approx((1.0 + np.sqrt(5.0)) / 2)
+    assert mesh_to_cloud(corr, tree, occ) == pytest.approx(np.sqrt(5.0) / 2)  # mean over both
+    # eq. 5 is unchanged: the extremum's distance to the nearest vertex (1 m)
+    assert hypothesis_score(corr, corr, cloud, tree, occ) == pytest.approx(np.sqrt(5.0) / 2 + 1.0)
+
+
+def _zbuffer(points_w: np.ndarray, f: float, shape: tuple[int, int]) -> np.ndarray:
+    """The nearest depth per pixel of points seen by the map's camera (``_map``)."""
+    h, w = shape
+    z = -points_w[:, 2]
+    u = np.rint(f * points_w[:, 0] / z + (w - 1) / 2.0).astype(int)
+    v = np.rint(-f * points_w[:, 1] / z + (h - 1) / 2.0).astype(int)
+    ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    depth = np.full(shape, np.inf)
+    np.minimum.at(depth, (v[ok], u[ok]), z[ok])
+    return depth
+
+
+def test_refine_leaves_a_hand_behind_a_board_where_it_is() -> None:
+    # The body's front surface, but the left forearm is hidden behind a board held
+    # 12 cm in front of it (the forearm's surface moved towards the camera): the board is
+    # in the cloud, the forearm is not.  Started at the truth, the paper's local
+    # optimisation pulls the forearm's facing vertices onto the board; leaving out what
+    # the board hides, the hand stays.
+    sk = default_skeleton()
+    mesh = build_mesh(sk)
+    full = SkinModel.build(sk, mesh, np.arange(mesh.n_vertices))
+    model = SkinModel.build(sk, mesh)
+    th = _true_pose()
+    joints, _ = forward_kinematics(th, sk)
+    hand = joints[JOINT_NAMES.index("left_hand")]
+    wrist = joints[JOINT_NAMES.index("left_wrist")]
+    body = _front_cloud(full, mesh, th)
+    near = np.minimum(np.linalg.norm(body - hand, axis=1), np.linalg.norm(body - wrist, axis=1))
+    near = near < 0.15
+    cloud = np.concatenate([body[~near], body[near] + [0.0, 0.0, 0.12]])
+    tree = cKDTree(cloud)
+    f, shape = 60.0, (60, 40)
+    occ = OcclusionMap(
+        _zbuffer(cloud, f, shape), f, f, (shape[1] - 1) / 2.0, (shape[0] - 1) / 2.0,
+        cloud.mean(axis=0), 1.0, 0.05,
+    )  # fmt: skip
+    h = JOINT_NAMES.index("left_hand")
+
+    def hand_moved(theta: np.ndarray) -> float:
+        return float(np.linalg.norm(forward_kinematics(theta, sk)[0][h] - hand))
+
+    plain = refine(th, tree, cloud, model)
+    aware = refine(th, tree, cloud, model, occlusion=occ)
+    assert hand_moved(plain.theta) > 0.03
+    assert hand_moved(aware.theta) < 0.01
+    # the hidden vertices take no correspondence; the visible ones do as before
+    assert aware.n_correspondences < plain.n_correspondences
+    hidden = occ.hidden(model.skin(aware.theta))
+    assert hidden.any() and not (aware.used & hidden).any()
+
+
+def test_occlusion_parameters_are_validated() -> None:
+    for name in ("vote_occlusion", "refine_occlusion"):
+        with pytest.raises(ConfigError, match=name):
+            TrackerLoopParams(**{name: 1})  # type: ignore[arg-type]
+    for bad in (-0.01, math.nan, math.inf, True):
+        with pytest.raises(ConfigError, match="occlusion_margin_m"):
+            TrackerLoopParams(occlusion_margin_m=bad)
+    assert TrackerLoopParams(occlusion_margin_m=0.0).occlusion_margin_m == 0.0
