@@ -543,6 +543,24 @@ def _query(
     return dist, idx
 
 
+#: With an occlusion map, hidden vertices are left out only while they are at most this
+#: share of the facing ones: a pose that has slipped behind the data as a whole (its
+#: front behind the observed surface) is pulled back as without the map.
+MAX_HIDDEN_SHARE = 0.5
+
+
+def _unoccluded(
+    facing: NDArray[np.bool_], verts: FloatArray, occlusion: OcclusionMap | None
+) -> NDArray[np.bool_]:
+    """The facing vertices less those the observed surface hides (``MAX_HIDDEN_SHARE``)."""
+    if occlusion is None:
+        return facing
+    hidden = occlusion.hidden(verts) & facing
+    if np.count_nonzero(hidden) > MAX_HIDDEN_SHARE * np.count_nonzero(facing):
+        return facing
+    return facing & ~hidden
+
+
 def refine(
     theta0: NDArray[np.floating],
     cloud_tree: cKDTree,
@@ -568,7 +586,8 @@ def refine(
     occlusion : OcclusionMap, optional
         Vertices hidden behind the observed surface
         (:meth:`~posetrack.tracking.voting.OcclusionMap.hidden`) take no correspondence,
-        as back-facing ones do: the surface in front of them is another body part's.
+        as back-facing ones do: the surface in front of them is another body part's;
+        unless more than :data:`MAX_HIDDEN_SHARE` of the facing vertices are hidden.
 
     Returns
     -------
@@ -643,9 +662,7 @@ def _levenberg_marquardt(
     th0 = model.apply_update(th0, np.zeros(N_DOF))
     theta = th0.copy()
     verts, normals, jac = model.skin_jacobian(theta)
-    vis = _facing(verts, normals, min_cos, vis_on)
-    if occlusion is not None:
-        vis &= ~occlusion.hidden(verts)
+    vis = _unoccluded(_facing(verts, normals, min_cos, vis_on), verts, occlusion)
     dist, idx = _query(cloud_tree, verts, vis, taus[0])
     e = np.zeros(N_DOF)
     mu = float(prm.damping)
@@ -674,9 +691,7 @@ def _levenberg_marquardt(
         n_it += 1
         cand = model.apply_update(theta, delta)
         c_verts, c_normals, c_jac = model.skin_jacobian(cand)
-        c_vis = _facing(c_verts, c_normals, min_cos, vis_on)
-        if occlusion is not None:
-            c_vis &= ~occlusion.hidden(c_verts)
+        c_vis = _unoccluded(_facing(c_verts, c_normals, min_cos, vis_on), c_verts, occlusion)
         # the candidate's cost uses the current mask; its own mask is needed if accepted
         c_dist, c_idx = _query(cloud_tree, c_verts, vis | c_vis, tau)
         c_e = model.difference(cand, th0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
@@ -78,20 +79,50 @@ class OcclusionMap:
 
     def hidden(self, points_w: NDArray[np.floating]) -> NDArray[np.bool_]:
         """Which points (n, 3), frame ``W`` (scaled as the cloud), lie behind the
-        observed surface at their pixel by more than ``margin_m``: (n,) bool."""
-        p = np.asarray(points_w, dtype=np.float64)
-        c = self.centroid_w
-        p = c + (p - c) / self.scale  # back to the camera's metric frame
-        z = -p[:, 2]
-        h, w = self.depth_z.shape
-        with np.errstate(divide="ignore", invalid="ignore"):
-            u = np.rint(self.fx * p[:, 0] / z + self.cx)
-            v = np.rint(-self.fy * p[:, 1] / z + self.cy)
-        inside = (z > 0.0) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
-        out = np.zeros(p.shape[0], dtype=bool)
-        i = np.flatnonzero(inside)
-        out[i] = self.depth_z[v[i].astype(np.int64), u[i].astype(np.int64)] < z[i] - self.margin_m
-        return out
+        observed surface at their pixel by more than ``margin_m``: (n,) bool.  Points
+        outside the image, behind the camera or over background are not hidden."""
+        return _hidden(
+            np.ascontiguousarray(points_w, dtype=np.float64),
+            self.depth_z,
+            self.fx,
+            self.fy,
+            self.cx,
+            self.cy,
+            self.centroid_w,
+            self.scale,
+            self.margin_m,
+        )
+
+
+@numba.njit(cache=True)
+def _hidden(
+    points_w: FloatArray,
+    depth_z: FloatArray,
+    fx: float,
+    fy: float,
+    cx: float,
+    cy: float,
+    centroid_w: FloatArray,
+    scale: float,
+    margin_m: float,
+) -> NDArray[np.bool_]:
+    """The kernel of :meth:`OcclusionMap.hidden`."""
+    h, w = depth_z.shape
+    n = points_w.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        # back to the camera's metric frame, then W -> camera (y and z flip)
+        x = centroid_w[0] + (points_w[i, 0] - centroid_w[0]) / scale
+        y = -(centroid_w[1] + (points_w[i, 1] - centroid_w[1]) / scale)
+        z = -(centroid_w[2] + (points_w[i, 2] - centroid_w[2]) / scale)
+        if not z > 0.0:
+            continue
+        u = np.rint(fx * x / z + cx)
+        v = np.rint(fy * y / z + cy)
+        if not (0.0 <= u < w and 0.0 <= v < h):
+            continue
+        out[i] = depth_z[int(v), int(u)] < z - margin_m
+    return out
 
 
 def mesh_to_cloud(

@@ -138,3 +138,26 @@ def test_occlusion_parameters_are_validated() -> None:
         with pytest.raises(ConfigError, match="occlusion_margin_m"):
             TrackerLoopParams(occlusion_margin_m=bad)
     assert TrackerLoopParams(occlusion_margin_m=0.0).occlusion_margin_m == 0.0
+
+
+def test_refine_pulls_back_a_pose_that_slipped_behind_the_data() -> None:
+    # The whole body 10 cm behind its own surface: every facing vertex is hidden, which
+    # says that the pose is wrong, not that another part hides it; the map is ignored
+    # (MAX_HIDDEN_SHARE) and the pose comes forward as without it.
+    sk = default_skeleton()
+    mesh = build_mesh(sk)
+    full = SkinModel.build(sk, mesh, np.arange(mesh.n_vertices))
+    model = SkinModel.build(sk, mesh)
+    th = _true_pose()
+    cloud = _front_cloud(full, mesh, th)
+    f, shape = 60.0, (60, 40)
+    occ = OcclusionMap(
+        _zbuffer(cloud, f, shape), f, f, (shape[1] - 1) / 2.0, (shape[0] - 1) / 2.0,
+        cloud.mean(axis=0), 1.0, 0.05,
+    )  # fmt: skip
+    start = th.copy()
+    start[2] -= 0.1  # away from the camera (W looks along -Z)
+    assert occ.hidden(model.skin(start)).mean() > 0.4
+    res = refine(start, cKDTree(cloud), cloud, model, occlusion=occ)
+    assert abs(res.theta[2] - th[2]) < 0.01
+    assert res.n_correspondences > 0.3 * model.n_vertices
