@@ -417,7 +417,7 @@ class _Observation:
     centroid_w: FloatArray  # (3,)
     extrema_w: FloatArray  # (20, 3), NaN rows where fewer were found
     k: int  # extrema found (>= 5)
-    occlusion: OcclusionMap | None  # what the surface hides (``vote_occlusion``)
+    occlusion: OcclusionMap | None  # what the surface hides (``*_occlusion``; else None)
     n_points: int = field(init=False)
 
     def __post_init__(self) -> None:

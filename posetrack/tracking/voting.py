@@ -6,6 +6,10 @@ model, of the distance to the nearest cloud point: how well the data explains th
 to the nearest vertex of the posed mesh: how well the mesh explains the data, weighted
 towards the limbs, which is where the extrema lie.  The hypothesis with the smaller sum
 wins (eq. 6).
+
+Beyond the paper, an :class:`OcclusionMap` of the frame says which points lie behind the
+observed surface; eq. 4 given one counts those vertices as explained (distance 0, still
+in the mean), since the camera cannot see them (the tracker's ``vote_occlusion``).
 """
 
 from __future__ import annotations
