@@ -6,16 +6,17 @@ import math
 
 import numpy as np
 import pytest
+import test_localopt
 from scipy.spatial import cKDTree
-from test_localopt import _front_cloud, _true_pose
+from test_localopt import Scene
 
-from posetrack.body.mesh import build_mesh
-from posetrack.body.skeleton import JOINT_NAMES, default_skeleton, forward_kinematics
+from posetrack.body.skeleton import JOINT_NAMES, forward_kinematics
 from posetrack.errors import ConfigError
-from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.localopt import refine
 from posetrack.tracking.tracker import TrackerLoopParams
 from posetrack.tracking.voting import OcclusionMap, hypothesis_score, mesh_to_cloud
+
+scene = test_localopt.scene  # the fixture: a body and the cloud of its front surface
 
 
 def _map(
@@ -79,50 +80,39 @@ def test_eq4_counts_hidden_vertices_as_explained() -> None:
     assert hypothesis_score(corr, corr, cloud, tree, occ) == pytest.approx(np.sqrt(5.0) / 2 + 1.0)
 
 
-def _zbuffer(points_w: np.ndarray, f: float, shape: tuple[int, int]) -> np.ndarray:
-    """The nearest depth per pixel of points seen by the map's camera (``_map``)."""
+def _seen_by(cloud: np.ndarray, f: float = 60.0, shape: tuple[int, int] = (60, 40)) -> OcclusionMap:
+    """The occlusion map of a cloud seen by a pinhole camera (nearest depth per pixel)."""
     h, w = shape
-    z = -points_w[:, 2]
-    u = np.rint(f * points_w[:, 0] / z + (w - 1) / 2.0).astype(int)
-    v = np.rint(-f * points_w[:, 1] / z + (h - 1) / 2.0).astype(int)
+    z = -cloud[:, 2]
+    u = np.rint(f * cloud[:, 0] / z + (w - 1) / 2.0).astype(int)
+    v = np.rint(-f * cloud[:, 1] / z + (h - 1) / 2.0).astype(int)
     ok = (u >= 0) & (u < w) & (v >= 0) & (v < h)
     depth = np.full(shape, np.inf)
     np.minimum.at(depth, (v[ok], u[ok]), z[ok])
-    return depth
+    return OcclusionMap(depth, f, f, (w - 1) / 2.0, (h - 1) / 2.0, cloud.mean(axis=0), 1.0, 0.05)
 
 
-def test_refine_leaves_a_hand_behind_a_board_where_it_is() -> None:
+def test_refine_leaves_a_hand_behind_a_board_where_it_is(scene: Scene) -> None:
     # The body's front surface, but the left forearm is hidden behind a board held
     # 12 cm in front of it (the forearm's surface moved towards the camera): the board is
     # in the cloud, the forearm is not.  Started at the truth, the paper's local
     # optimisation pulls the forearm's facing vertices onto the board; leaving out what
     # the board hides, the hand stays.
-    sk = default_skeleton()
-    mesh = build_mesh(sk)
-    full = SkinModel.build(sk, mesh, np.arange(mesh.n_vertices))
-    model = SkinModel.build(sk, mesh)
-    th = _true_pose()
+    sk, model, th, front = scene.skeleton, scene.model, scene.theta_true, scene.cloud
     joints, _ = forward_kinematics(th, sk)
-    hand = joints[JOINT_NAMES.index("left_hand")]
-    wrist = joints[JOINT_NAMES.index("left_wrist")]
-    body = _front_cloud(full, mesh, th)
-    near = np.minimum(np.linalg.norm(body - hand, axis=1), np.linalg.norm(body - wrist, axis=1))
-    near = near < 0.15
-    cloud = np.concatenate([body[~near], body[near] + [0.0, 0.0, 0.12]])
-    tree = cKDTree(cloud)
-    f, shape = 60.0, (60, 40)
-    occ = OcclusionMap(
-        _zbuffer(cloud, f, shape), f, f, (shape[1] - 1) / 2.0, (shape[0] - 1) / 2.0,
-        cloud.mean(axis=0), 1.0, 0.05,
-    )  # fmt: skip
     h = JOINT_NAMES.index("left_hand")
+    hand, wrist = joints[h], joints[JOINT_NAMES.index("left_wrist")]
+    near = np.minimum(np.linalg.norm(front - hand, axis=1), np.linalg.norm(front - wrist, axis=1))
+    cloud = np.concatenate([front[near >= 0.15], front[near < 0.15] + [0, 0, 0.12]])
+    tree = cKDTree(cloud)
+    occ = _seen_by(cloud)
 
     def hand_moved(theta: np.ndarray) -> float:
         return float(np.linalg.norm(forward_kinematics(theta, sk)[0][h] - hand))
 
     plain = refine(th, tree, cloud, model)
     aware = refine(th, tree, cloud, model, occlusion=occ)
-    assert hand_moved(plain.theta) > 0.03
+    assert hand_moved(plain.theta) > 0.03  # measured: 8.5 cm
     assert hand_moved(aware.theta) < 0.01
     # the hidden vertices take no correspondence; the visible ones do as before
     assert aware.n_correspondences < plain.n_correspondences
@@ -140,21 +130,12 @@ def test_occlusion_parameters_are_validated() -> None:
     assert TrackerLoopParams(occlusion_margin_m=0.0).occlusion_margin_m == 0.0
 
 
-def test_refine_pulls_back_a_pose_that_slipped_behind_the_data() -> None:
+def test_refine_pulls_back_a_pose_that_slipped_behind_the_data(scene: Scene) -> None:
     # The whole body 10 cm behind its own surface: every facing vertex is hidden, which
     # says that the pose is wrong, not that another part hides it; the map is ignored
     # (MAX_HIDDEN_SHARE) and the pose comes forward as without it.
-    sk = default_skeleton()
-    mesh = build_mesh(sk)
-    full = SkinModel.build(sk, mesh, np.arange(mesh.n_vertices))
-    model = SkinModel.build(sk, mesh)
-    th = _true_pose()
-    cloud = _front_cloud(full, mesh, th)
-    f, shape = 60.0, (60, 40)
-    occ = OcclusionMap(
-        _zbuffer(cloud, f, shape), f, f, (shape[1] - 1) / 2.0, (shape[0] - 1) / 2.0,
-        cloud.mean(axis=0), 1.0, 0.05,
-    )  # fmt: skip
+    model, th, cloud = scene.model, scene.theta_true, scene.cloud
+    occ = _seen_by(cloud)
     start = th.copy()
     start[2] -= 0.1  # away from the camera (W looks along -Z)
     assert occ.hidden(model.skin(start)).mean() > 0.4
