@@ -140,9 +140,12 @@ def mesh_to_cloud(
     (distance 0): the camera cannot see it, so no data contradicts it.
     """
     pts = np.asarray(corr_vertices_w, dtype=np.float64)
-    d, _ = cloud_tree.query(pts, k=1, workers=1)
-    if occlusion is not None:
-        d = np.where(occlusion.hidden(pts), 0.0, d)
+    if occlusion is None:
+        d, _ = cloud_tree.query(pts, k=1, workers=1)
+        return float(np.mean(d))
+    seen = ~occlusion.hidden(pts)  # only those are queried; the hidden ones add 0
+    d = np.zeros(pts.shape[0])
+    d[seen], _ = cloud_tree.query(pts[seen], k=1, workers=1)
     return float(np.mean(d))
 
 
