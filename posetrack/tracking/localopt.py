@@ -67,6 +67,29 @@ Prior **[choice]**
     none on the root.  The data term of a well observed DOF is about 0.1–10 m² per rad²,
     so the prior biases it by a few per cent at most, but it keeps a limb whose
     correspondences are lost or wrong from wandering off.
+Both directions **[choice]**
+    Beyond the paper, in its first ``data_iterations`` iterations (3) E has a second
+    data term, from the data to the model:
+    ``data_weight · Σ_p ρ_τd(‖v_{i(p)}(θ) − y_p‖)`` over ``data_samples`` (64) cloud
+    points ``y_p`` spread over the cloud, each paired with its nearest used vertex
+    ``i(p)`` (re-found at every pose, the same mask on both sides of the acceptance
+    test; ``τd = data_cutoff_m``, 20 cm; the metric and robust weights of the
+    model-to-data pairs; ``data_weight`` 0.5).  The model-to-data term alone only pulls
+    the model towards points near it: a foot that has slid onto the other leg's points,
+    or a limb left on the body while the real one moved away, explains its own
+    neighbourhood and stays, since nothing charges the data it leaves unexplained.
+    The data-to-model pairs of those points pull the nearest limb towards them.  Each
+    point pairs with a vertex of the sparse C_χ rather than with the surface, which
+    biases a fit that is already right by a few millimetres, so the last iterations
+    fit the model-to-data term alone.  On the standard suite (hybrid, eq. 7; ``make
+    bench-accuracy``, seeds 0 / 1 / 2): 47.8 / 47.7 / 47.0 → 45.2 / 43.9 / 46.1 mm,
+    frames over 100 mm 7.0 → 5.4 %, kick_sr4000 87.5 → 69.4 mm, heldout 141_04
+    (seed 3) 78.3 → 69.6 mm.  Measured and not kept (seeds 0-1, against 44.5 mm): the
+    term in every iteration 43.8 / 44.2 (two runs; seeds 2-3 45.0), at twice the cost
+    and, from a perturbed start on a clean cloud, 20 mm off where three iterations end
+    6 mm off and the model-to-data term alone 3 mm; with
+    128 samples as well 44.0 / 45.6 (seeds 2-3 44.4); point-to-point pairs 48.9; pairs
+    that pull only beyond a slack of 5 / 8 cm (against the bias) 46.0 / 47.3.
 Joint limits
     Every step is clipped to :func:`posetrack.body.skeleton.theta_limits`.
 """
@@ -153,6 +176,26 @@ class LocalOptParams:
     step_tolerance : float
         Stop after an accepted step whose largest component is below this (metres or
         radians).  Default 1e-4.
+    data_weight : float
+        **[choice]** Weight of the data-to-model term (module docstring, "Both
+        directions"), per sampled cloud point relative to one vertex correspondence.
+        Default 0.5 (1.0 measured 46.5 mm against 45.4 on seeds 0-1, with the term in
+        every iteration, 128 samples and a 0.3 m cut-off).  0: the model-to-data term
+        alone (the paper).
+    data_samples : int
+        Cloud points sampled for that term: every ``N // data_samples``-th point of the
+        cloud, which is in image order, so the sample is spread over the body.
+        Default 64.
+    data_cutoff_m : float
+        Cut-off of the data-to-model pairs, metres: a cloud point farther than this
+        from every used vertex costs a constant and pulls nothing.  Default 0.2 (0.15 /
+        0.3 measured 45.5 / 45.4 mm against 44.0 on seeds 0-1, with the term in every
+        iteration and 128 samples).
+    data_iterations : int
+        The term is used in this many first iterations of a refinement only (default
+        3): it moves a limb into the basin of its data; the last iterations fit the
+        model-to-data term alone, without the bias of pairing each point with a
+        sparse vertex rather than the surface.
     """
 
     iterations: int = 6
@@ -171,6 +214,10 @@ class LocalOptParams:
     prior_twist_m2: float = 1e-2
     prior_distal_m2: float = 1e-2
     step_tolerance: float = 1e-4
+    data_weight: float = 0.5
+    data_samples: int = 64
+    data_cutoff_m: float = 0.2
+    data_iterations: int = 3
 
     def _check_types(self) -> None:
         for f in fields(self):
@@ -220,6 +267,18 @@ class LocalOptParams:
                 raise ConfigError(f"localopt.{name} must be >= 0, got {getattr(self, name)}")
         if not self.step_tolerance >= 0:
             raise ConfigError(f"localopt.step_tolerance must be >= 0, got {self.step_tolerance}")
+        if not self.data_weight >= 0:
+            raise ConfigError(f"localopt.data_weight must be >= 0, got {self.data_weight}")
+        if not isinstance(self.data_iterations, int) or self.data_iterations < 0:
+            raise ConfigError(
+                f"localopt.data_iterations must be an integer >= 0, got {self.data_iterations}"
+            )
+        if not isinstance(self.data_samples, int) or self.data_samples < 1:
+            raise ConfigError(
+                f"localopt.data_samples must be an integer >= 1, got {self.data_samples}"
+            )
+        if not self.data_cutoff_m > 0:
+            raise ConfigError(f"localopt.data_cutoff_m must be > 0, got {self.data_cutoff_m}")
 
     def cutoff_m(self, iteration: int) -> float:
         """Correspondence cut-off τ of an iteration (0-based), metres."""
@@ -378,51 +437,113 @@ def _normal_equations(
     ``huber / d``, 0 beyond ``tau`` or outside ``mask``);
     ``W_i = α I + (1 − α) n_i n_iᵀ`` with ``α = tangential`` and ``n_i`` the vertex
     normal.  Only the DOFs of ``vertex_dofs`` are visited (the other Jacobian columns of
-    a vertex are zero).
+    a vertex are zero).  Vertex ``i`` is paired with cloud point ``idx[i]``.
     """
     n_dof = jac.shape[2]
     hmat = np.zeros((n_dof, n_dof))
     g = np.zeros(n_dof)
     proj = np.empty(n_dof)
-    h = min(huber, tau)
-    al = tangential
-    be = 1.0 - tangential
     used = 0
     for i in range(verts.shape[0]):
-        d = dist[i]
-        if not mask[i] or not d <= tau:
-            continue
-        w = 1.0 if d <= h else h / d
-        used += 1
-        p = idx[i]
-        r0 = verts[i, 0] - cloud[p, 0]
-        r1 = verts[i, 1] - cloud[p, 1]
-        r2 = verts[i, 2] - cloud[p, 2]
-        n0 = normals[i, 0]
-        n1 = normals[i, 1]
-        n2 = normals[i, 2]
-        rn = n0 * r0 + n1 * r1 + n2 * r2
-        m = vertex_n_dofs[i]
-        for a in range(m):
-            da = vertex_dofs[i, a]
-            proj[a] = n0 * jac[i, 0, da] + n1 * jac[i, 1, da] + n2 * jac[i, 2, da]
-        for a in range(m):
-            da = vertex_dofs[i, a]
-            j0 = jac[i, 0, da]
-            j1 = jac[i, 1, da]
-            j2 = jac[i, 2, da]
-            pa = proj[a]
-            g[da] += w * (al * (j0 * r0 + j1 * r1 + j2 * r2) + be * pa * rn)
-            for b in range(a, m):
-                db = vertex_dofs[i, b]
-                hmat[da, db] += w * (
-                    al * (j0 * jac[i, 0, db] + j1 * jac[i, 1, db] + j2 * jac[i, 2, db])
-                    + be * pa * proj[b]
-                )
-    for a in range(n_dof):
-        for b in range(a + 1, n_dof):
-            hmat[b, a] = hmat[a, b]
+        if mask[i] and dist[i] <= tau:
+            used += 1
+            _accumulate(
+                hmat, g, jac, verts, normals, cloud, i, idx[i], dist[i], tau, huber,
+                tangential, 1.0, vertex_dofs, vertex_n_dofs, proj,
+            )  # fmt: skip
+    _symmetrise(hmat)
     return hmat, g, used
+
+
+@numba.njit(cache=True)
+def _add_data_pairs(
+    hmat: FloatArray,
+    g: FloatArray,
+    jac: FloatArray,
+    verts: FloatArray,
+    normals: FloatArray,
+    points: FloatArray,
+    vert: IntArray,
+    dist: FloatArray,
+    cutoff: float,
+    huber: float,
+    tangential: float,
+    weight: float,
+    vertex_dofs: IntArray,
+    vertex_n_dofs: IntArray,
+) -> None:
+    """Add ``weight`` times the terms of the data-to-model pairs (point ``p`` with vertex
+    ``vert[p]``, none when ``-1``) to ``H`` and ``g`` in place (:func:`_normal_equations`
+    for the weights and the metric)."""
+    proj = np.empty(hmat.shape[0])
+    for p in range(points.shape[0]):
+        if vert[p] >= 0 and dist[p] <= cutoff:
+            _accumulate(
+                hmat, g, jac, verts, normals, points, vert[p], p, dist[p], cutoff, huber,
+                tangential, weight, vertex_dofs, vertex_n_dofs, proj,
+            )  # fmt: skip
+    _symmetrise(hmat)
+
+
+@numba.njit(cache=True)
+def _symmetrise(hmat: FloatArray) -> None:
+    """Copy the upper triangle of ``hmat`` onto the lower one (in place)."""
+    n = hmat.shape[0]
+    for a in range(n):
+        for b in range(a + 1, n):
+            hmat[b, a] = hmat[a, b]
+
+
+@numba.njit(cache=True)
+def _accumulate(
+    hmat: FloatArray,
+    g: FloatArray,
+    jac: FloatArray,
+    verts: FloatArray,
+    normals: FloatArray,
+    points: FloatArray,
+    i: int,
+    p: int,
+    d: float,
+    tau: float,
+    huber: float,
+    tangential: float,
+    weight: float,
+    vertex_dofs: IntArray,
+    vertex_n_dofs: IntArray,
+    proj: FloatArray,
+) -> None:
+    """Add one pair (vertex ``i``, point ``p`` at distance ``d``) to the upper triangle
+    of ``H`` and to ``g``, in place (``proj``: scratch of at least the vertex's DOF
+    count)."""
+    h = min(huber, tau)
+    w = weight if d <= h else weight * h / d
+    al = tangential
+    be = 1.0 - tangential
+    r0 = verts[i, 0] - points[p, 0]
+    r1 = verts[i, 1] - points[p, 1]
+    r2 = verts[i, 2] - points[p, 2]
+    n0 = normals[i, 0]
+    n1 = normals[i, 1]
+    n2 = normals[i, 2]
+    rn = n0 * r0 + n1 * r1 + n2 * r2
+    m = vertex_n_dofs[i]
+    for a in range(m):
+        da = vertex_dofs[i, a]
+        proj[a] = n0 * jac[i, 0, da] + n1 * jac[i, 1, da] + n2 * jac[i, 2, da]
+    for a in range(m):
+        da = vertex_dofs[i, a]
+        j0 = jac[i, 0, da]
+        j1 = jac[i, 1, da]
+        j2 = jac[i, 2, da]
+        pa = proj[a]
+        g[da] += w * (al * (j0 * r0 + j1 * r1 + j2 * r2) + be * pa * rn)
+        for b in range(a, m):
+            db = vertex_dofs[i, b]
+            hmat[da, db] += w * (
+                al * (j0 * jac[i, 0, db] + j1 * jac[i, 1, db] + j2 * jac[i, 2, db])
+                + be * pa * proj[b]
+            )
 
 
 @numba.njit(cache=True)
@@ -482,45 +603,6 @@ def _total_cost(
     return float(_robust_cost(dist, mask, tau, huber) + 0.5 * (e @ (lam @ e)))
 
 
-@numba.njit(cache=True)
-def _lm_step(
-    jac: FloatArray,
-    verts: FloatArray,
-    normals: FloatArray,
-    cloud: FloatArray,
-    idx: IntArray,
-    dist: FloatArray,
-    mask: NDArray[np.bool_],
-    tau: float,
-    huber: float,
-    tangential: float,
-    vertex_dofs: IntArray,
-    vertex_n_dofs: IntArray,
-    lam: FloatArray,
-    e: FloatArray,
-    mu: float,
-) -> tuple[FloatArray, float, int]:
-    """One damped Gauss–Newton step δ (D,), the current cost E and the count used."""
-    hmat, g, used = _normal_equations(
-        jac,
-        verts,
-        normals,
-        cloud,
-        idx,
-        dist,
-        mask,
-        tau,
-        huber,
-        tangential,
-        vertex_dofs,
-        vertex_n_dofs,
-    )
-    cost = _total_cost(dist, mask, tau, huber, e, lam)
-    if used == 0:
-        return np.zeros(jac.shape[2]), cost, 0
-    return _damped_step(hmat, g, lam, e, mu), cost, used
-
-
 # --------------------------------------------------------------------------- driver
 
 
@@ -559,6 +641,82 @@ def _unoccluded(
     if np.count_nonzero(hidden) > MAX_HIDDEN_SHARE * np.count_nonzero(facing):
         return facing
     return facing & ~hidden
+
+
+@numba.njit(cache=True)
+def _nearest_vertices(
+    points: FloatArray, verts: FloatArray, vis: NDArray[np.bool_], cutoff: float
+) -> tuple[FloatArray, IntArray]:
+    """Per point, the distance to its nearest vertex of ``vis`` and that vertex; ``inf``
+    and ``-1`` when none lies within ``cutoff`` (brute force: a few hundred of each)."""
+    m = points.shape[0]
+    dist = np.full(m, np.inf)
+    vert = np.full(m, -1, dtype=np.int64)
+    c2 = cutoff * cutoff
+    for p in range(m):
+        best = c2
+        for i in range(verts.shape[0]):
+            if not vis[i]:
+                continue
+            dx = verts[i, 0] - points[p, 0]
+            dy = verts[i, 1] - points[p, 1]
+            dz = verts[i, 2] - points[p, 2]
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 <= best:
+                best = d2
+                vert[p] = i
+        if vert[p] >= 0:
+            dist[p] = math.sqrt(best)
+    return dist, vert
+
+
+class _DataToModel:
+    """The data-to-model term of one refinement (``data_weight``): sampled cloud points,
+    each paired with its nearest used vertex."""
+
+    def __init__(self, samples: FloatArray, prm: LocalOptParams):
+        self.samples = samples
+        self.weight = float(prm.data_weight)
+        self.cutoff_m = float(prm.data_cutoff_m)
+        self.huber_m = float(prm.huber_m)
+        self.tangential = float(prm.tangential_weight)
+        self.n_used = 0
+
+    @classmethod
+    def of(cls, cloud: FloatArray, prm: LocalOptParams) -> _DataToModel | None:
+        """The term of a refinement of ``cloud``; None when ``data_weight`` is 0."""
+        if prm.data_weight <= 0.0 or prm.data_iterations == 0:
+            return None
+        step = max(1, cloud.shape[0] // prm.data_samples)
+        return cls(np.ascontiguousarray(cloud[::step][: prm.data_samples]), prm)
+
+    def _cost(self, dist: FloatArray) -> float:
+        every = np.ones(dist.shape[0], dtype=np.bool_)
+        return self.weight * float(_robust_cost(dist, every, self.cutoff_m, self.huber_m))
+
+    def cost(self, verts: FloatArray, vis: NDArray[np.bool_]) -> float:
+        """The term's weighted cost at ``verts`` (pairs with the vertices of ``vis``), m²."""
+        return self._cost(_nearest_vertices(self.samples, verts, vis, self.cutoff_m)[0])
+
+    def add_to(
+        self,
+        hmat: FloatArray,
+        g: FloatArray,
+        jac: FloatArray,
+        verts: FloatArray,
+        normals: FloatArray,
+        vis: NDArray[np.bool_],
+        model: SkinModel,
+    ) -> float:
+        """Add the term's normal equations to ``hmat`` and ``g`` (in place); returns its
+        weighted cost, m², and sets ``n_used``."""
+        dist, vert = _nearest_vertices(self.samples, verts, vis, self.cutoff_m)
+        self.n_used = int(np.count_nonzero(vert >= 0))
+        _add_data_pairs(
+            hmat, g, jac, verts, normals, self.samples, vert, dist, self.cutoff_m,
+            self.huber_m, self.tangential, self.weight, model.vertex_dofs, model.vertex_n_dofs,
+        )  # fmt: skip
+        return self._cost(dist)
 
 
 def refine(
@@ -668,26 +826,19 @@ def _levenberg_marquardt(
     mu = float(prm.damping)
     n_it = 0
     n_acc = 0
-    for tau in taus:
-        delta, cost, used = _lm_step(
-            jac,
-            verts,
-            normals,
-            cloud,
-            idx,
-            dist,
-            vis,
-            tau,
-            huber,
-            tangential,
-            vdofs,
-            vndofs,
-            lam,
-            e,
-            mu,
+    data_term = _DataToModel.of(cloud, prm)
+    for it, tau in enumerate(taus):
+        d2m = data_term if it < prm.data_iterations else None
+        hmat, g, used = _normal_equations(
+            jac, verts, normals, cloud, idx, dist, vis, tau, huber, tangential, vdofs, vndofs
         )
+        cost = _total_cost(dist, vis, tau, huber, e, lam)
+        if d2m is not None:
+            cost += d2m.add_to(hmat, g, jac, verts, normals, vis, model)
+            used += d2m.n_used
         if used == 0:
             break
+        delta = _damped_step(hmat, g, lam, e, mu)
         n_it += 1
         cand = model.apply_update(theta, delta)
         c_verts, c_normals, c_jac = model.skin_jacobian(cand)
@@ -695,7 +846,10 @@ def _levenberg_marquardt(
         # the candidate's cost uses the current mask; its own mask is needed if accepted
         c_dist, c_idx = _query(cloud_tree, c_verts, vis | c_vis, tau)
         c_e = model.difference(cand, th0)
-        if _total_cost(c_dist, vis, tau, huber, c_e, lam) < cost:
+        c_cost = _total_cost(c_dist, vis, tau, huber, c_e, lam)
+        if d2m is not None:
+            c_cost += d2m.cost(c_verts, vis)
+        if c_cost < cost:
             n_acc += 1
             theta, verts, normals, jac, vis = cand, c_verts, c_normals, c_jac, c_vis
             dist, idx, e = c_dist, c_idx, c_e
