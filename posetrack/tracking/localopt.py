@@ -758,7 +758,10 @@ def refine(
     face the camera, 5,600 cloud points): about 0.8 ms for 5 iterations and 0.9 ms for
     the default 6; about half of it is the kd-tree queries (one per iteration plus one
     at the start), the rest the Jacobians (~22 µs each), the 42 × 42 systems (~26 µs
-    each) and Python overhead.
+    each) and Python overhead.  The data-to-model term adds, in each of its iterations,
+    two brute-force searches of the nearest vertex of its 64 samples (current pose and
+    candidate) and their normal equations; with it the tracker spends 1.06× the CPU
+    time per frame (walk_sr4000 + jumps_sr4000, interleaved on one core).
 
     Examples
     --------
