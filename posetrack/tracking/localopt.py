@@ -684,7 +684,8 @@ class _DataToModel:
 
     @classmethod
     def of(cls, cloud: FloatArray, prm: LocalOptParams) -> _DataToModel | None:
-        """The term of a refinement of ``cloud``; None when ``data_weight`` is 0."""
+        """The term of a refinement of ``cloud``; None when ``data_weight`` or
+        ``data_iterations`` is 0."""
         if prm.data_weight <= 0.0 or prm.data_iterations == 0:
             return None
         step = max(1, cloud.shape[0] // prm.data_samples)
