@@ -680,7 +680,6 @@ class _DataToModel:
         self.cutoff_m = float(prm.data_cutoff_m)
         self.huber_m = float(prm.huber_m)
         self.tangential = float(prm.tangential_weight)
-        self.n_used = 0
 
     @classmethod
     def of(cls, cloud: FloatArray, prm: LocalOptParams) -> _DataToModel | None:
@@ -708,16 +707,15 @@ class _DataToModel:
         normals: FloatArray,
         vis: NDArray[np.bool_],
         model: SkinModel,
-    ) -> float:
+    ) -> tuple[float, int]:
         """Add the term's normal equations to ``hmat`` and ``g`` (in place); returns its
-        weighted cost, m², and sets ``n_used``."""
+        weighted cost, m², and the number of pairs."""
         dist, vert = _nearest_vertices(self.samples, verts, vis, self.cutoff_m)
-        self.n_used = int(np.count_nonzero(vert >= 0))
         _add_data_pairs(
             hmat, g, jac, verts, normals, self.samples, vert, dist, self.cutoff_m,
             self.huber_m, self.tangential, self.weight, model.vertex_dofs, model.vertex_n_dofs,
         )  # fmt: skip
-        return self._cost(dist)
+        return self._cost(dist), int(np.count_nonzero(vert >= 0))
 
 
 def refine(
@@ -838,8 +836,9 @@ def _levenberg_marquardt(
         )
         cost = _total_cost(dist, vis, tau, huber, e, lam)
         if d2m is not None:
-            cost += d2m.add_to(hmat, g, jac, verts, normals, vis, model)
-            used += d2m.n_used
+            d2m_cost, d2m_used = d2m.add_to(hmat, g, jac, verts, normals, vis, model)
+            cost += d2m_cost
+            used += d2m_used
         if used == 0:
             break
         delta = _damped_step(hmat, g, lam, e, mu)
