@@ -147,7 +147,8 @@ class TrackResult:
     winner : (F,) int8
         0 = local optimisation, 1 = database, -1 = frame not tracked.
     vote_m : (F, 2) float64
-        The two eq. 6 sums (local, database), metres; NaN where not computed.
+        The two eq. 6 sums (local, database), metres, with the tracker's data-to-mesh
+        term (``vote_data_weight``); NaN where not computed.
     extrema_cam : (F, 20, 3) float64
         The first 20 geodesic extrema, camera frame; NaN where fewer were found.
     tracked : (F,) bool

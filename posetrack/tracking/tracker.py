@@ -19,8 +19,10 @@ still explains the cloud badly is re-initialised from such candidates
 track may have taken one for the other (``swap_legs``); the lookup's five features are
 the extrema nearest the predicted end effectors (``feature_gate_m``), looked up beside
 the first five; the vote's eq. 4 counts what the observed surface hides as explained and
-the local optimisation leaves it out (``vote_occlusion``, ``refine_occlusion``); the vote
-can take a temporal term (``temporal_weight``, off).
+the local optimisation leaves it out (``vote_occlusion``, ``refine_occlusion``); every
+score adds how far sampled cloud points lie from the posed mesh, the data a pose leaves
+unexplained (``vote_data_weight``); the vote can take a temporal term
+(``temporal_weight``, off).
 
 Modes (the paper's ablations, Fig. 5): ``hybrid`` as above; ``local``: local
 optimisation from the previous pose only (the database initialises the first frame);
@@ -67,7 +69,7 @@ from posetrack.tracking.lookup import (
 from posetrack.tracking.prepare import PrepParams, prepare
 from posetrack.tracking.repair import leg_exchanges, limb_table, swings, unexplained_targets
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
-from posetrack.tracking.voting import OcclusionMap, hypothesis_score
+from posetrack.tracking.voting import OcclusionMap, data_samples, hypothesis_score
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -259,6 +261,29 @@ class TrackerLoopParams:
         hand held behind the torso is the torso, which pulled the hand into it.  Eq. 7,
         seeds 0-1 / 2-3: 48.9 / 50.7 → 47.7 / 47.1 mm; feature accuracy 65.5 → 66.9 %.
         False: every facing vertex takes its nearest point (the paper).
+    vote_data_weight : float
+        **[choice]** Every score of a pose (the vote, the choice among candidates, the
+        repairs and the leg exchange) adds this times the data-to-mesh term
+        (:func:`~posetrack.tracking.voting.data_to_mesh`): the mean distance from
+        ``vote_data_samples`` cloud points, spread evenly over the cloud, to their
+        nearest vertex of the posed mesh, each capped at ``vote_data_cutoff_m``.  Eq. 4
+        asks only whether the model's points lie on data and eq. 5 only whether the 20
+        extrema lie on the model, so a pose whose limb lies on the body, or hangs where
+        the arm was, explains as well as the right one the data that the real limb
+        leaves unexplained.  The re-initialisation thresholds (``reinit_*``) keep
+        judging eq. 4 + eq. 5 alone, since the term shifts every score (its median is
+        27 mm on a right pose: the gaps between vertices and the sensor's noise).  On
+        the standard suite (seed 0, the default tracker's run, scored open-loop) the
+        vote picked the hypothesis more than 5 mm worse in 9.7 % of the frames, 7.7 %
+        with the term; what it lost against always picking the better one, 2.6 →
+        1.7 mm.  Eq. 7, hybrid, seeds 0-1 / 2-3: 44.5 / 44.7 → 43.0 / 42.8 mm, frames
+        over 100 mm 5.1 / 5.0 → 3.4 / 3.3 %; weight 5: 43.0 (seeds 0-1).  0: the
+        paper's eqs. 4 + 5.
+    vote_data_samples : int
+        Cloud points of the term (256; 128 / 512 measured 44.3 / 43.4 mm, seeds 0-1).
+    vote_data_cutoff_m : float
+        Cap of each point's distance, metres (0.1; 0.05 / 0.2 measured 44.2 / 42.7 mm,
+        seeds 0-1, and 0.2 42.9 on seeds 2-3: the same as 0.1 for 1.4× the time).
     """
 
     mode: Mode = "hybrid"
@@ -288,6 +313,9 @@ class TrackerLoopParams:
     vote_occlusion: bool = True
     occlusion_margin_m: float = 0.05
     refine_occlusion: bool = True
+    vote_data_weight: float = 3.0
+    vote_data_samples: int = 256
+    vote_data_cutoff_m: float = 0.1
 
     def __post_init__(self) -> None:
         if self.mode not in ("hybrid", "local", "db"):
@@ -335,6 +363,8 @@ class TrackerLoopParams:
             ("feature_gate_m", False, True),
             ("swap_screen_m", False, False),  # inf: always refine
             ("occlusion_margin_m", False, True),
+            ("vote_data_weight", False, True),
+            ("vote_data_cutoff_m", True, True),
         ):
             v = getattr(self, name)
             ok = not isinstance(v, bool) and isinstance(v, int | float)
@@ -344,7 +374,7 @@ class TrackerLoopParams:
                 raise ConfigError(
                     f"tracker {name} must be {bound}{' and finite' if finite else ''}, got {v!r}"
                 )
-        for name in ("repair_targets", "repair_swings"):
+        for name in ("repair_targets", "repair_swings", "vote_data_samples"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ConfigError(f"tracker {name} must be an integer >= 1, got {v!r}")
@@ -435,6 +465,7 @@ class _Scene:
     raw_heading_rad: float  # this frame's own plane fit (NaN when none), before smoothing
     features_w: FloatArray  # (5, 3) the lookup's features E⁵_I (extrema chosen for it)
     occlusion: OcclusionMap | None  # eq. 4 counts hidden vertices as explained
+    samples_w: FloatArray | None = None  # cloud samples of the vote's data term, if on
 
 
 class _StageClock:
@@ -596,6 +627,7 @@ class Tracker:
             raw_heading,
             obs.extrema_w[feat],
             obs.occlusion,
+            self._vote_samples(obs.cloud_w),
         )
         chosen = (
             self._initialise(scene, heading, clock)
@@ -692,7 +724,7 @@ class Tracker:
         )
         if best is None:
             return None
-        self._track_level(best[0])
+        self._track_level(self._threshold_score(best[1], best[0], scene))
         if self.params.viewdir.heading_sign == "continuous":
             self.view.set_heading(float(best[1][3]))
         return 1, best[1], (float("nan"), best[0])
@@ -719,11 +751,31 @@ class Tracker:
         out: FloatArray = np.clip(prev + w * step, self.theta_lo, self.theta_hi)
         return out
 
-    def _score(self, theta: FloatArray, scene: _Scene, temporal: bool) -> float:
-        """Eq. 4 + eq. 5 of a pose, plus the temporal term when asked."""
+    def _vote_samples(self, cloud_w: FloatArray) -> FloatArray | None:
+        """The cloud samples of the vote's data term (``vote_data_weight``), or None."""
+        loop = self.params.loop
+        if loop.vote_data_weight <= 0.0:
+            return None
+        return data_samples(cloud_w, loop.vote_data_samples)
+
+    def _score(
+        self, theta: FloatArray, scene: _Scene, temporal: bool, *, data: bool = True
+    ) -> float:
+        """Eq. 4 + eq. 5 of a pose, plus the data term (``vote_data_weight``; not with
+        ``data=False``) and the temporal term when asked."""
         verts = self.all_model.skin(theta)
-        occ = scene.occlusion if self.params.loop.vote_occlusion else None
-        sc = hypothesis_score(verts[self.corr_ids], verts, scene.extrema_w, scene.tree, occ)
+        loop = self.params.loop
+        occ = scene.occlusion if loop.vote_occlusion else None
+        sc = hypothesis_score(
+            verts[self.corr_ids],
+            verts,
+            scene.extrema_w,
+            scene.tree,
+            occ,
+            samples_w=scene.samples_w if data else None,
+            data_weight=loop.vote_data_weight,
+            data_cutoff_m=loop.vote_data_cutoff_m,
+        )
         w = self.params.loop.temporal_weight
         if temporal and w > 0.0 and self.prev_joints is not None:
             pred = self.prev_joints
@@ -879,7 +931,9 @@ class Tracker:
                 self._score(theta_loc, scene, temporal=False),
                 self._score(theta_db, scene, temporal=False),
             )
-        if prm.loop.mode == "hybrid" and self._needs_reinit(raw_best):
+        if prm.loop.mode == "hybrid" and self._needs_reinit(
+            self._threshold_score(final, raw_best, scene)
+        ):
             clock.lap("voting")
             # the heading is known here (continuous through the turn): one sign
             found = self._best_candidate(
@@ -895,7 +949,7 @@ class Tracker:
             clock.lap("voting")
             final, raw_best = self._swap_legs(final, raw_best, scene)
             clock.lap("local_opt")
-        self._track_level(raw_best)
+        self._track_level(self._threshold_score(final, raw_best, scene))
         return winner, final, (s_loc, s_db)
 
     def _repair(self, theta: FloatArray, score_m: float, scene: _Scene) -> tuple[FloatArray, float]:
@@ -939,6 +993,15 @@ class Tracker:
         if s < score_m - self.params.loop.repair_margin_m:
             return cand, s
         return theta, score_m
+
+    def _threshold_score(self, theta: FloatArray, score_m: float, scene: _Scene) -> float:
+        """The score the re-initialisation thresholds judge: ``score_m`` (the vote's,
+        without the temporal term) unless the vote has its data term, which shifts
+        every score; then eq. 4 + eq. 5 of ``theta`` alone (``reinit_*`` keep their
+        meaning)."""
+        if self.params.loop.vote_data_weight <= 0.0:
+            return score_m
+        return self._score(theta, scene, temporal=False, data=False)
 
     def _needs_reinit(self, best_m: float) -> bool:
         """Whether the better hypothesis explains the cloud badly (``reinit_*``)."""

@@ -10,10 +10,15 @@ wins (eq. 6).
 Beyond the paper, an :class:`OcclusionMap` of the frame says which points lie behind the
 observed surface; eq. 4 given one counts those vertices as explained (distance 0, still
 in the mean), since the camera cannot see them (the tracker's ``vote_occlusion``).
+:func:`data_to_mesh` is the dense counterpart of eq. 5: how far a few hundred sampled
+cloud points lie from the posed mesh (capped), which charges a pose for the data it leaves
+unexplained, such as an arm's points when the model's arm hangs at the side (the tracker's
+``vote_data_weight``).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -29,6 +34,8 @@ __all__ = [
     "OcclusionMap",
     "VoteResult",
     "cloud_to_mesh",
+    "data_samples",
+    "data_to_mesh",
     "hypothesis_score",
     "mesh_to_cloud",
     "nearest_vertex_distances",
@@ -169,12 +176,119 @@ def cloud_to_mesh(extrema_w: NDArray[np.floating], vertices_w: NDArray[np.floati
     return float(np.mean(d)) if d.size else 0.0
 
 
+def data_samples(cloud_w: NDArray[np.floating], n: int) -> FloatArray:
+    """``min(n, N)`` of the ``N`` cloud points, evenly spaced over the whole cloud in its
+    order (image order: top to bottom), (m, 3) float64: the points the data-to-mesh
+    term asks about."""
+    pts = np.asarray(cloud_w, dtype=np.float64)
+    total = pts.shape[0]
+    if total <= n:
+        return np.ascontiguousarray(pts)
+    return np.ascontiguousarray(pts[(np.arange(n) * total) // n])
+
+
+_GRID_CELLS = 48  # at most this many cells along each axis of the vertex grid
+
+
+@numba.njit(cache=True)
+def _capped_nearest_mean(points: FloatArray, verts: FloatArray, cutoff: float) -> float:
+    """Mean over ``points`` of min(distance to the nearest of ``verts``, ``cutoff``).
+
+    The vertices are binned into a grid of cells at least ``cutoff`` wide (counting
+    sort), so every vertex within ``cutoff`` of a point lies in the 27 cells around
+    the point's: about 1/15 of the brute-force distances for a body mesh at 0.1 m.
+    """
+    m = points.shape[0]
+    n = verts.shape[0]
+    if m == 0:
+        return 0.0
+    if n == 0:
+        return cutoff
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = verts[0, a]
+        hi[a] = verts[0, a]
+    for i in range(1, n):
+        for a in range(3):
+            lo[a] = min(lo[a], verts[i, a])
+            hi[a] = max(hi[a], verts[i, a])
+    h = cutoff
+    for a in range(3):
+        h = max(h, (hi[a] - lo[a]) / (_GRID_CELLS - 1))
+    dims = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        dims[a] = int((hi[a] - lo[a]) / h) + 1
+    n_cells = dims[0] * dims[1] * dims[2]
+    cell_of = np.empty(n, dtype=np.int64)
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    for i in range(n):
+        cx = min(int((verts[i, 0] - lo[0]) / h), dims[0] - 1)
+        cy = min(int((verts[i, 1] - lo[1]) / h), dims[1] - 1)
+        cz = min(int((verts[i, 2] - lo[2]) / h), dims[2] - 1)
+        c = (cx * dims[1] + cy) * dims[2] + cz
+        cell_of[i] = c
+        start[c + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[fill[cell_of[i]]] = i
+        fill[cell_of[i]] += 1
+    c2 = cutoff * cutoff
+    total = 0.0
+    for p in range(m):
+        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+        best = c2
+        # the cells that can hold a vertex within cutoff (floor division, clipped)
+        x0 = max(int(np.floor((px - lo[0] - cutoff) / h)), 0)
+        x1 = min(int(np.floor((px - lo[0] + cutoff) / h)), dims[0] - 1)
+        y0 = max(int(np.floor((py - lo[1] - cutoff) / h)), 0)
+        y1 = min(int(np.floor((py - lo[1] + cutoff) / h)), dims[1] - 1)
+        z0 = max(int(np.floor((pz - lo[2] - cutoff) / h)), 0)
+        z1 = min(int(np.floor((pz - lo[2] + cutoff) / h)), dims[2] - 1)
+        for cx in range(x0, x1 + 1):
+            for cy in range(y0, y1 + 1):
+                for cz in range(z0, z1 + 1):
+                    c = (cx * dims[1] + cy) * dims[2] + cz
+                    for k in range(start[c], start[c + 1]):
+                        i = order[k]
+                        dx = verts[i, 0] - px
+                        dy = verts[i, 1] - py
+                        dz = verts[i, 2] - pz
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 < best:
+                            best = d2
+        total += math.sqrt(best)
+    return float(total / m)
+
+
+def data_to_mesh(
+    samples_w: NDArray[np.floating], vertices_w: NDArray[np.floating], cutoff_m: float
+) -> float:
+    """Mean distance of sampled cloud points (m, 3) to their nearest mesh vertex (V, 3),
+    each capped at ``cutoff_m``, metres: how much of the data the posed mesh leaves
+    unexplained (the dense counterpart of eq. 5; the tracker's ``vote_data_weight``)."""
+    return float(
+        _capped_nearest_mean(
+            np.ascontiguousarray(samples_w, dtype=np.float64),
+            np.ascontiguousarray(vertices_w, dtype=np.float64),
+            float(cutoff_m),
+        )
+    )
+
+
 def hypothesis_score(
     corr_w: NDArray[np.floating],
     vertices_w: NDArray[np.floating],
     extrema_w: NDArray[np.floating],
     cloud_tree: cKDTree,
     occlusion: OcclusionMap | None = None,
+    *,
+    samples_w: NDArray[np.floating] | None = None,
+    data_weight: float = 0.0,
+    data_cutoff_m: float = 0.1,
 ) -> float:
     """Eq. 4 + eq. 5 of one posed model, metres (smaller explains the cloud better).
 
@@ -190,8 +304,17 @@ def hypothesis_score(
         kd-tree over the frame's cloud.
     occlusion : OcclusionMap, optional
         Count C_χ vertices hidden behind the observed surface as explained (eq. 4).
+    samples_w : (m, 3) float, optional
+        Sampled cloud points (:func:`data_samples`); with ``data_weight`` > 0 the score
+        adds ``data_weight`` times their :func:`data_to_mesh` (capped at
+        ``data_cutoff_m``).
+    data_weight : float
+    data_cutoff_m : float
     """
-    return mesh_to_cloud(corr_w, cloud_tree, occlusion) + cloud_to_mesh(extrema_w, vertices_w)
+    score = mesh_to_cloud(corr_w, cloud_tree, occlusion) + cloud_to_mesh(extrema_w, vertices_w)
+    if samples_w is not None and data_weight > 0.0:
+        score += data_weight * data_to_mesh(samples_w, vertices_w, data_cutoff_m)
+    return score
 
 
 @dataclass(frozen=True)
