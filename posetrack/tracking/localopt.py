@@ -21,11 +21,11 @@ every pose), ``V`` the vertices that face the camera and Λ a small prior.  Each
    scaling of the damping μ; ``ε`` keeps the matrix definite);
 3. applies the step with the joint limits (:meth:`SkinModel.apply_update`: the update
    and clipping of :func:`posetrack.body.ik.apply_update`);
-4. skins the candidate, re-finds its correspondences (one kd-tree query) and accepts the
+4. skins the candidate, re-finds its correspondences (one nearest-point query) and accepts the
    step only if E decreases; then ``μ ← μ · damping_decrease``, else the pose stays and
    ``μ ← μ · damping_increase``.  The correspondences of an accepted candidate are
    those of the next iteration, so an iteration costs one Jacobian, one 42 × 42 solve
-   and one kd-tree query.
+   and one nearest-point query.
 
 Step metric **[choice]**
     ``W_i = α I + (1 − α) n_i n_iᵀ`` with the posed vertex normal ``n_i`` and
@@ -106,6 +106,7 @@ from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_slice
 from posetrack.errors import ConfigError
+from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.voting import OcclusionMap
 
@@ -134,7 +135,7 @@ class LocalOptParams:
     Attributes
     ----------
     iterations : int
-        Levenberg–Marquardt iterations (each: one Jacobian, one solve, one kd-tree query
+        Levenberg–Marquardt iterations (each: one Jacobian, one solve, one nearest-point query
         of the facing C_χ vertices; a rejected step counts).  Default 6.
     damping : float
         Initial damping μ, dimensionless (relative to the diagonal of the Gauss–Newton
@@ -607,7 +608,7 @@ def _total_cost(
 
 
 def _query(
-    tree: cKDTree, verts: FloatArray, which: NDArray[np.bool_], tau: float
+    tree: cKDTree | CloudGrid, verts: FloatArray, which: NDArray[np.bool_], tau: float
 ) -> tuple[FloatArray, IntArray]:
     """Nearest cloud point of the vertices in ``which`` within ``tau``.
 
@@ -720,7 +721,7 @@ class _DataToModel:
 
 def refine(
     theta0: NDArray[np.floating],
-    cloud_tree: cKDTree,
+    cloud_tree: cKDTree | CloudGrid,
     cloud_w: NDArray[np.floating],
     model: SkinModel,
     params: LocalOptParams | None = None,
@@ -732,8 +733,9 @@ def refine(
     ----------
     theta0 : (42,) float
         Start pose, in the tracker's world frame ``W`` (root translation in metres).
-    cloud_tree : scipy.spatial.cKDTree
-        kd-tree over ``cloud_w`` (built once per frame and shared by both refinements).
+    cloud_tree : CloudGrid or scipy.spatial.cKDTree
+        Nearest-point index over ``cloud_w`` (built once per frame and shared by every
+        refinement; the tracker's is a :class:`~posetrack.tracking.cloudgrid.CloudGrid`).
     cloud_w : (N, 3) float
         The cloud points, metres, frame ``W`` (camera at the origin looking along −Z).
     model : SkinModel
@@ -755,9 +757,11 @@ def refine(
     -----
     Cost, after compilation, on one core (Xeon, 151 C_χ vertices of which about 70
     face the camera, 5,600 cloud points): about 0.8 ms for 5 iterations and 0.9 ms for
-    the default 6; about half of it is the kd-tree queries (one per iteration plus one
-    at the start), the rest the Jacobians (~22 µs each), the 42 × 42 systems (~26 µs
-    each) and Python overhead.  The data-to-model term adds, in each of its iterations,
+    the default 6 with a kd-tree; about half of it was the kd-tree queries (one per
+    iteration plus one at the start), the rest the Jacobians (~22 µs each), the 42 × 42
+    systems (~26 µs each) and Python overhead.  The tracker's
+    :class:`~posetrack.tracking.cloudgrid.CloudGrid` answers the same queries in about
+    a third of the time.  The data-to-model term adds, in each of its iterations,
     two brute-force searches of the nearest vertex of its 64 samples (current pose and
     candidate) and their normal equations; with it the tracker spends 1.06× the CPU
     time per frame (walk_sr4000 + jumps_sr4000, interleaved on one core).
@@ -803,7 +807,7 @@ def refine(
 
 def _levenberg_marquardt(
     th0: FloatArray,
-    cloud_tree: cKDTree,
+    cloud_tree: cKDTree | CloudGrid,
     cloud: FloatArray,
     model: SkinModel,
     prm: LocalOptParams,

@@ -54,6 +54,7 @@ from posetrack.io.sequence import Sequence, SequenceReader
 from posetrack.progress import Progress, report
 from posetrack.provenance import file_sha256, finite_numbers
 from posetrack.raster import rasterize, zbuffer_to_depth
+from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.kinematics import SkinModel
@@ -440,10 +441,11 @@ class FrameOutput:
 
 @dataclass(frozen=True, eq=False)
 class _Observation:
-    """What one frame shows: the prepared cloud, its kd-tree and the geodesic extrema."""
+    """What one frame shows: the prepared cloud, its nearest-point grid and the geodesic
+    extrema."""
 
     cloud_w: FloatArray  # (N, 3)
-    tree: cKDTree
+    tree: CloudGrid
     centroid_w: FloatArray  # (3,)
     extrema_w: FloatArray  # (20, 3), NaN rows where fewer were found
     k: int  # extrema found (>= 5)
@@ -459,7 +461,7 @@ class _Scene:
     """What the hypotheses of one frame are judged against."""
 
     extrema_w: FloatArray  # (k, 3), k <= 20
-    tree: cKDTree
+    tree: CloudGrid
     cloud_w: FloatArray
     centroid_w: FloatArray
     raw_heading_rad: float  # this frame's own plane fit (NaN when none), before smoothing
@@ -662,7 +664,7 @@ class Tracker:
         camera: Camera,
         clock: _StageClock,
     ) -> _Observation | int:
-        """Preparation (§3, with the cloud's kd-tree) and the 20 geodesic extrema (§3.2).
+        """Preparation (§3, with the cloud's nearest-point grid) and the 20 geodesic extrema (§3.2).
 
         Returns the observation, or the number of cloud points when the frame cannot be
         tracked (fewer than ``min_points`` points, or fewer than five extrema).
@@ -673,7 +675,7 @@ class Tracker:
             clock.lap("prep")
             return n
         cloud = frame.cloud_w
-        tree = cKDTree(cloud)
+        tree = CloudGrid(cloud)
         clock.lap("prep")
         ext = geodesic_extrema(cloud, frame.pixel_index, frame.mask.shape, self.params.extrema)
         ext_w = np.full((N_EXTREMA, 3), np.nan)
@@ -899,7 +901,7 @@ class Tracker:
     def _refine_on(
         self,
         theta: FloatArray,
-        tree: cKDTree,
+        tree: CloudGrid,
         cloud_w: FloatArray,
         params: LocalOptParams,
         occlusion: OcclusionMap | None,

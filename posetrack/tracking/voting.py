@@ -26,6 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
+from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.prepare import PreparedFrame
 
 FloatArray = NDArray[np.float64]
@@ -138,7 +139,7 @@ def _hidden(
 
 def mesh_to_cloud(
     corr_vertices_w: NDArray[np.floating],
-    cloud_tree: cKDTree,
+    cloud_tree: cKDTree | CloudGrid,
     occlusion: OcclusionMap | None = None,
 ) -> float:
     """Eq. 4: mean distance of the C_χ vertices (n, 3) to their nearest cloud point.
@@ -283,7 +284,7 @@ def hypothesis_score(
     corr_w: NDArray[np.floating],
     vertices_w: NDArray[np.floating],
     extrema_w: NDArray[np.floating],
-    cloud_tree: cKDTree,
+    cloud_tree: cKDTree | CloudGrid,
     occlusion: OcclusionMap | None = None,
     *,
     samples_w: NDArray[np.floating] | None = None,
@@ -300,8 +301,8 @@ def hypothesis_score(
         All posed mesh vertices, frame W.
     extrema_w : (k, 3) float
         The frame's geodesic extrema (up to 20), frame W.
-    cloud_tree : cKDTree
-        kd-tree over the frame's cloud.
+    cloud_tree : CloudGrid or cKDTree
+        Nearest-point index over the frame's cloud.
     occlusion : OcclusionMap, optional
         Count C_χ vertices hidden behind the observed surface as explained (eq. 4).
     samples_w : (m, 3) float, optional
@@ -343,7 +344,7 @@ def vote(
     db_corr_w: NDArray[np.floating],
     db_vertices_w: NDArray[np.floating],
     extrema_w: NDArray[np.floating],
-    cloud_tree: cKDTree,
+    cloud_tree: cKDTree | CloudGrid,
 ) -> VoteResult:
     """Eq. 6: the hypothesis with the smaller sum of eqs. 4 and 5 (ties: local)."""
     s_loc = hypothesis_score(local_corr_w, local_vertices_w, extrema_w, cloud_tree)

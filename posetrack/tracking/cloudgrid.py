@@ -1,0 +1,210 @@
+"""Nearest cloud point of a few hundred query points, on a uniform grid.
+
+Every iteration of the local optimisation and every score asks, for 75-150 model
+vertices, for the nearest point of the frame's cloud (a few thousand points).
+``scipy.spatial.cKDTree.query`` answers that exactly, but each call costs about 0.1 ms
+of overhead and search for so few points, and the tracker makes about 60 such calls a
+frame; building the tree costs 0.65 ms a frame.  :class:`CloudGrid` gives the same
+answers (the distance exactly; the index of one of the nearest points where several
+are equally near) from a grid of cubic cells built by a counting sort: it searches the
+cells around the query's in rings of growing Chebyshev distance and stops once no
+farther ring can hold a nearer point (or one within the bound).
+
+``CloudGrid`` has the part of ``cKDTree``'s interface the tracker uses (``n`` and
+``query(x, k=1, workers=1, distance_upper_bound=inf)``), so either can be passed where
+a cloud index is asked for.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+__all__ = ["DEFAULT_CELL_M", "CloudGrid"]
+
+#: Edge of a grid cell, metres: about the spacing of the cloud's points at 2-5 m, so
+#: that the nearest point of a vertex on the surface lies in the first ring or two.
+DEFAULT_CELL_M = 0.04
+
+_MAX_CELLS = 2_000_000  # a cloud spread wider than this many cells gets larger cells
+
+
+class CloudGrid:
+    """A uniform grid over a point cloud for exact nearest-point queries.
+
+    Parameters
+    ----------
+    points : (N, 3) float
+        The cloud, metres (any frame).
+    cell_m : float
+        Edge of a cell, metres (enlarged when the cloud would need more than two
+        million cells).
+
+    Attributes
+    ----------
+    n : int
+        Number of points N (the index returned where no point is within the bound).
+    points : (N, 3) float64
+    """
+
+    def __init__(self, points: NDArray[np.floating], cell_m: float = DEFAULT_CELL_M):
+        if not (math.isfinite(cell_m) and cell_m > 0.0):
+            raise ValueError(f"cell_m must be positive, got {cell_m}")
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ValueError(f"points must have shape (N, 3), got {pts.shape}")
+        if not np.isfinite(pts).all():
+            raise ValueError("points must be finite")
+        self.points = pts
+        self.n = int(pts.shape[0])
+        lo = pts.min(axis=0) if self.n else np.zeros(3)
+        hi = pts.max(axis=0) if self.n else np.zeros(3)
+        h = float(cell_m)
+        while np.prod(np.floor((hi - lo) / h) + 1.0) > _MAX_CELLS:
+            h *= 2.0
+        self.cell_m = h
+        self._lo = lo.astype(np.float64)
+        self._dims = (np.floor((hi - lo) / h).astype(np.int64) + 1).astype(np.int64)
+        self._start, self._order = _bin(pts, self._lo, h, self._dims)
+
+    def query(
+        self,
+        x: NDArray[np.floating],
+        k: int = 1,
+        workers: int = 1,
+        distance_upper_bound: float = math.inf,
+    ) -> tuple[FloatArray, IntArray]:
+        """The nearest point of each query point, as ``cKDTree.query`` with ``k=1``.
+
+        Parameters
+        ----------
+        x : (m, 3) float
+            Query points, metres.
+        k : int
+            Must be 1.
+        workers : int
+            Ignored (one thread).
+        distance_upper_bound : float
+            Only points nearer than this count, metres.
+
+        Returns
+        -------
+        dist : (m,) float64
+            Distance to the nearest point, metres; ``inf`` where none is nearer than the
+            bound (or the cloud is empty).
+        idx : (m,) int64
+            Its index; ``n`` where there is none.
+        """
+        if k != 1:
+            raise ValueError(f"CloudGrid answers k=1 only, got k={k}")
+        q = np.ascontiguousarray(x, dtype=np.float64)
+        if q.ndim != 2 or q.shape[1] != 3:
+            raise ValueError(f"query points must have shape (m, 3), got {q.shape}")
+        bound = float(distance_upper_bound)
+        if math.isnan(bound) or bound < 0.0:
+            raise ValueError(f"distance_upper_bound must be >= 0, got {bound}")
+        return _query(
+            q, self.points, self._lo, self.cell_m, self._dims, self._start, self._order, bound
+        )
+
+
+@numba.njit(cache=True)
+def _bin(pts: FloatArray, lo: FloatArray, h: float, dims: IntArray) -> tuple[IntArray, IntArray]:
+    """Counting sort of the points into cells: (start (C + 1,), order (N,)), the points
+    of cell ``c`` being ``order[start[c]:start[c + 1]]``."""
+    n = pts.shape[0]
+    n_cells = dims[0] * dims[1] * dims[2]
+    start = np.zeros(n_cells + 1, dtype=np.int64)
+    cell = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx = min(int((pts[i, 0] - lo[0]) / h), dims[0] - 1)
+        cy = min(int((pts[i, 1] - lo[1]) / h), dims[1] - 1)
+        cz = min(int((pts[i, 2] - lo[2]) / h), dims[2] - 1)
+        c = (cx * dims[1] + cy) * dims[2] + cz
+        cell[i] = c
+        start[c + 1] += 1
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        order[fill[cell[i]]] = i
+        fill[cell[i]] += 1
+    return start, order
+
+
+@numba.njit(cache=True)
+def _query(
+    q: FloatArray,
+    pts: FloatArray,
+    lo: FloatArray,
+    h: float,
+    dims: IntArray,
+    start: IntArray,
+    order: IntArray,
+    bound: float,
+) -> tuple[FloatArray, IntArray]:
+    """The kernel of :meth:`CloudGrid.query`.
+
+    A point in a cell at Chebyshev cell distance ``d`` from the query's cell is at
+    least ``(d - 1) h`` away, so once ring ``r`` is searched no point beyond it is
+    nearer than ``r h``: stop when the best is within that, or ``r h`` reaches the
+    bound.
+    """
+    m = q.shape[0]
+    n = pts.shape[0]
+    dist = np.full(m, np.inf)
+    idx = np.full(m, n, dtype=np.int64)
+    if n == 0:
+        return dist, idx
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    b2 = bound * bound if bound < np.inf else np.inf
+    for p in range(m):
+        px, py, pz = q[p, 0], q[p, 1], q[p, 2]
+        # the query's cell, possibly outside the grid (floor, as integers)
+        qx = math.floor((px - lo[0]) / h)
+        qy = math.floor((py - lo[1]) / h)
+        qz = math.floor((pz - lo[2]) / h)
+        # rings nearer than the grid's box hold no cell; rings beyond its far corner none
+        r0 = max(0, max(-qx, qx - (nx - 1)), max(-qy, qy - (ny - 1)), max(-qz, qz - (nz - 1)))
+        r_end = max(qx, nx - 1 - qx, qy, ny - 1 - qy, qz, nz - 1 - qz)
+        best = b2
+        best_i = n
+        r = r0
+        while r <= r_end:
+            if r >= 1 and (r - 1) * h * ((r - 1) * h) >= best:
+                break  # every point of ring r and beyond is at least (r - 1) h away
+            x0, x1 = max(qx - r, 0), min(qx + r, nx - 1)
+            y0, y1 = max(qy - r, 0), min(qy + r, ny - 1)
+            z0, z1 = max(qz - r, 0), min(qz + r, nz - 1)
+            for cx in range(x0, x1 + 1):
+                ex = abs(cx - qx) == r
+                for cy in range(y0, y1 + 1):
+                    on_shell = ex or abs(cy - qy) == r
+                    # on the x-y shell every z of the box is in the ring; inside it only
+                    # the two z faces are (the cells within were searched already)
+                    cz = z0 if on_shell else qz - r
+                    while cz <= (z1 if on_shell else qz + r):
+                        if 0 <= cz < nz:
+                            c = (cx * ny + cy) * nz + cz
+                            for k in range(start[c], start[c + 1]):
+                                i = order[k]
+                                dx = pts[i, 0] - px
+                                dy = pts[i, 1] - py
+                                dz = pts[i, 2] - pz
+                                d2 = dx * dx + dy * dy + dz * dz
+                                if d2 < best or (d2 == best and best_i < n and i < best_i):
+                                    best = d2
+                                    best_i = i
+                        cz += 1 if on_shell else max(1, 2 * r)
+            r += 1
+        if best_i < n:
+            dist[p] = math.sqrt(best)
+            idx[p] = best_i
+    return dist, idx
