@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["DEFAULT_CELL_M", "CloudGrid"]
+__all__ = ["DEFAULT_CELL_M", "CloudGrid", "grid_bins"]
 
 #: Edge of a grid cell, metres: about the spacing of the cloud's points at 2-5 m, so
 #: that the nearest point of a vertex on the surface lies in the first ring or two.
@@ -71,7 +71,7 @@ class CloudGrid:
         self.cell_m = h
         self._lo = lo.astype(np.float64)
         self._dims = (np.floor((hi - lo) / h).astype(np.int64) + 1).astype(np.int64)
-        self._start, self._order = _bin(pts, self._lo, h, self._dims)
+        self._start, self._order = grid_bins(pts, self._lo, h, self._dims)
 
     def query(
         self,
@@ -115,9 +115,16 @@ class CloudGrid:
 
 
 @numba.njit(cache=True)
-def _bin(pts: FloatArray, lo: FloatArray, h: float, dims: IntArray) -> tuple[IntArray, IntArray]:
-    """Counting sort of the points into cells: (start (C + 1,), order (N,)), the points
-    of cell ``c`` being ``order[start[c]:start[c + 1]]``."""
+def grid_bins(
+    pts: FloatArray, lo: FloatArray, h: float, dims: IntArray
+) -> tuple[IntArray, IntArray]:
+    """Counting sort of points (N, 3) into the cubic cells of edge ``h`` of a grid whose
+    first cell starts at ``lo`` (3,) and which has ``dims`` (3,) cells along each axis
+    (numba kernel; cell ``(x, y, z)`` is ``(x dims[1] + y) dims[2] + z``).
+
+    Returns ``start`` (C + 1,) and ``order`` (N,): the points of cell ``c`` are
+    ``order[start[c]:start[c + 1]]``.
+    """
     n = pts.shape[0]
     n_cells = dims[0] * dims[1] * dims[2]
     start = np.zeros(n_cells + 1, dtype=np.int64)

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from posetrack.tracking.cloudgrid import CloudGrid
+from posetrack.tracking.cloudgrid import CloudGrid, grid_bins
 from posetrack.tracking.prepare import PreparedFrame
 
 FloatArray = NDArray[np.float64]
@@ -195,9 +195,10 @@ _GRID_CELLS = 48  # at most this many cells along each axis of the vertex grid
 def _capped_nearest_mean(points: FloatArray, verts: FloatArray, cutoff: float) -> float:
     """Mean over ``points`` of min(distance to the nearest of ``verts``, ``cutoff``).
 
-    The vertices are binned into a grid of cells at least ``cutoff`` wide (counting
-    sort), so every vertex within ``cutoff`` of a point lies in the 27 cells around
-    the point's: about 1/15 of the brute-force distances for a body mesh at 0.1 m.
+    The vertices are binned into a grid of cells at least ``cutoff`` wide
+    (:func:`~posetrack.tracking.cloudgrid.grid_bins`), so every vertex within
+    ``cutoff`` of a point lies in the 27 cells around the point's: about 1/15 of the
+    brute-force distances for a body mesh at 0.1 m.
     """
     m = points.shape[0]
     n = verts.shape[0]
@@ -220,23 +221,7 @@ def _capped_nearest_mean(points: FloatArray, verts: FloatArray, cutoff: float) -
     dims = np.empty(3, dtype=np.int64)
     for a in range(3):
         dims[a] = int((hi[a] - lo[a]) / h) + 1
-    n_cells = dims[0] * dims[1] * dims[2]
-    cell_of = np.empty(n, dtype=np.int64)
-    start = np.zeros(n_cells + 1, dtype=np.int64)
-    for i in range(n):
-        cx = min(int((verts[i, 0] - lo[0]) / h), dims[0] - 1)
-        cy = min(int((verts[i, 1] - lo[1]) / h), dims[1] - 1)
-        cz = min(int((verts[i, 2] - lo[2]) / h), dims[2] - 1)
-        c = (cx * dims[1] + cy) * dims[2] + cz
-        cell_of[i] = c
-        start[c + 1] += 1
-    for c in range(n_cells):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        order[fill[cell_of[i]]] = i
-        fill[cell_of[i]] += 1
+    start, order = grid_bins(verts, lo, h, dims)
     c2 = cutoff * cutoff
     total = 0.0
     for p in range(m):
