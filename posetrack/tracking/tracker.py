@@ -41,7 +41,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from posetrack.body.mesh import BodyMesh, build_mesh
 from posetrack.body.skeleton import N_DOF, forward_kinematics, theta_limits
@@ -574,7 +573,7 @@ class Tracker:
         camera : Camera
         """
         verts = self.all_model.skin(np.zeros(N_DOF))
-        scene_tree = cKDTree(verts)
+        scene_tree = CloudGrid(verts)
         one = replace(self.params.localopt, iterations=1)
         refine(np.zeros(N_DOF), scene_tree, verts, self.corr_model, one)
         self.step(depth_m, background_m, camera)
