@@ -15,7 +15,12 @@ from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence
 from posetrack.tracking.repair import swing_limb
 from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, _StageClock
-from posetrack.tracking.voting import data_samples, data_to_mesh, hypothesis_score
+from posetrack.tracking.voting import (
+    data_samples,
+    data_to_mesh,
+    hypothesis_score,
+    nearest_vertex_distances,
+)
 
 
 def _reference(points: np.ndarray, verts: np.ndarray, cutoff: float) -> float:
@@ -175,3 +180,15 @@ def test_tracker_scores_with_the_term(clean_walk: tuple[PoseDatabase, Sequence])
     gap_off = off._score(folded, off_scene, temporal=False) - plain
     gap_on = tr._score(folded, on_scene, temporal=False) - tr._score(good, on_scene, False)
     assert gap_on > gap_off + 0.01
+
+
+def test_nearest_vertex_distances_is_exact() -> None:
+    """Eq. 5's distances against a kd-tree, bit for bit (the compiled loop computes
+    each distance directly); no vertex: inf."""
+    rng = np.random.default_rng(11)
+    verts = rng.normal(size=(1174, 3))
+    pts = np.vstack([rng.normal(size=(20, 3)), verts[:3] + 1e-9, [[50.0, 0.0, 0.0]]])
+    d, _ = cKDTree(verts).query(pts, k=1)
+    np.testing.assert_array_equal(nearest_vertex_distances(pts, verts), d)
+    assert nearest_vertex_distances(np.zeros((0, 3)), verts).shape == (0,)
+    assert np.all(np.isinf(nearest_vertex_distances(pts[:2], np.zeros((0, 3)))))
