@@ -306,3 +306,15 @@ def test_normal_equations_equal_dense_formula(scene: Scene) -> None:
     delta = localopt._damped_step(h, g, lam, e, 1e-2)
     a = h + lam + 1e-2 * np.diag(np.diag(h)) + 1e-9 * np.diag(h).max() * np.eye(N_DOF)
     np.testing.assert_allclose(delta, np.linalg.solve(a, -(g + lam @ e)), rtol=1e-8, atol=1e-10)
+
+
+def test_the_prior_matrix_is_built_once_and_left_unchanged(scene: Scene) -> None:
+    """Λ is cached per parameter set; refinements share it, so none may write to it."""
+    prm = LocalOptParams(iterations=4, prior_joint_m2=4e-3)
+    lam = localopt._prior_matrix(prm)
+    assert localopt._prior_matrix(prm) is lam
+    assert localopt._prior_matrix(LocalOptParams(iterations=4)) is not lam
+    for _ in range(2):
+        refine(_perturbed(scene.theta_true), scene.tree, scene.cloud, scene.model, prm)
+    np.testing.assert_array_equal(lam, prior_weights(prm))
+    assert localopt._prior_matrix(prm) is lam
