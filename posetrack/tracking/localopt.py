@@ -695,7 +695,14 @@ class _DataToModel:
     @classmethod
     def of(cls, cloud: FloatArray, prm: LocalOptParams) -> _DataToModel | None:
         """The term of a refinement of ``cloud``; None when ``data_weight`` or
-        ``data_iterations`` is 0."""
+        ``data_iterations`` is 0.
+
+        The samples are every ``N // data_samples``-th point, the first
+        ``data_samples`` of them, which leaves out up to ``data_samples`` points at the
+        end of the cloud (its bottom rows).  Spread evenly over the whole cloud instead
+        (:func:`~posetrack.tracking.voting.data_samples`, as the vote's term is), the
+        tracker measured worse: seeds 0-1 / 2-3 43.7 / 44.6 against 43.0 / 42.8 mm.
+        """
         if prm.data_weight <= 0.0 or prm.data_iterations == 0:
             return None
         step = max(1, cloud.shape[0] // prm.data_samples)
