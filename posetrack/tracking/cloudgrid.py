@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["DEFAULT_CELL_M", "CloudGrid", "grid_bins"]
+__all__ = ["DEFAULT_CELL_M", "CloudGrid", "grid_bins", "nearest_in_grid"]
 
 #: Edge of a grid cell, metres: about the spacing of the cloud's points at 2-5 m, so
 #: that the nearest point of a vertex on the surface lies in the first ring or two.
@@ -109,7 +109,7 @@ class CloudGrid:
         bound = float(distance_upper_bound)
         if math.isnan(bound) or bound < 0.0:
             raise ValueError(f"distance_upper_bound must be >= 0, got {bound}")
-        return _query(
+        return nearest_in_grid(
             q, self.points, self._lo, self.cell_m, self._dims, self._start, self._order, bound
         )
 
@@ -147,7 +147,7 @@ def grid_bins(
 
 
 @numba.njit(cache=True)
-def _query(
+def nearest_in_grid(
     q: FloatArray,
     pts: FloatArray,
     lo: FloatArray,
@@ -157,7 +157,8 @@ def _query(
     order: IntArray,
     bound: float,
 ) -> tuple[FloatArray, IntArray]:
-    """The kernel of :meth:`CloudGrid.query`.
+    """The kernel of :meth:`CloudGrid.query`: the nearest of ``pts`` (binned by
+    :func:`grid_bins` into ``start`` / ``order``) to each of ``q`` nearer than ``bound``.
 
     A point in a cell at Chebyshev cell distance ``d`` from the query's cell is at
     least ``(d - 1) h`` away, so once ring ``r`` is searched no point beyond it is

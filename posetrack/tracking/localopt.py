@@ -109,7 +109,7 @@ from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_sl
 from posetrack.errors import ConfigError
 from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.kinematics import SkinModel
-from posetrack.tracking.voting import OcclusionMap
+from posetrack.tracking.voting import OcclusionMap, nearest_vertices
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -654,33 +654,6 @@ def _unoccluded(
     return facing & ~hidden
 
 
-@numba.njit(cache=True)
-def _nearest_vertices(
-    points: FloatArray, verts: FloatArray, vis: NDArray[np.bool_], cutoff: float
-) -> tuple[FloatArray, IntArray]:
-    """Per point, the distance to its nearest vertex of ``vis`` and that vertex; ``inf``
-    and ``-1`` when none lies within ``cutoff`` (brute force: a few hundred of each)."""
-    m = points.shape[0]
-    dist = np.full(m, np.inf)
-    vert = np.full(m, -1, dtype=np.int64)
-    c2 = cutoff * cutoff
-    for p in range(m):
-        best = c2
-        for i in range(verts.shape[0]):
-            if not vis[i]:
-                continue
-            dx = verts[i, 0] - points[p, 0]
-            dy = verts[i, 1] - points[p, 1]
-            dz = verts[i, 2] - points[p, 2]
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 <= best:
-                best = d2
-                vert[p] = i
-        if vert[p] >= 0:
-            dist[p] = math.sqrt(best)
-    return dist, vert
-
-
 class _DataToModel:
     """The data-to-model term of one refinement (``data_weight``): sampled cloud points,
     each paired with its nearest used vertex."""
@@ -714,7 +687,7 @@ class _DataToModel:
 
     def cost(self, verts: FloatArray, vis: NDArray[np.bool_]) -> float:
         """The term's weighted cost at ``verts`` (pairs with the vertices of ``vis``), m²."""
-        return self._cost(_nearest_vertices(self.samples, verts, vis, self.cutoff_m)[0])
+        return self._cost(nearest_vertices(self.samples, verts, vis, self.cutoff_m)[0])
 
     def add_to(
         self,
@@ -728,7 +701,7 @@ class _DataToModel:
     ) -> tuple[float, int]:
         """Add the term's normal equations to ``hmat`` and ``g`` (in place); returns its
         weighted cost, m², and the number of pairs."""
-        dist, vert = _nearest_vertices(self.samples, verts, vis, self.cutoff_m)
+        dist, vert = nearest_vertices(self.samples, verts, vis, self.cutoff_m)
         _add_data_pairs(
             hmat, g, jac, verts, normals, self.samples, vert, dist, self.cutoff_m,
             self.huber_m, self.tangential, self.weight, model.vertex_dofs, model.vertex_n_dofs,

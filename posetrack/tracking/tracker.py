@@ -932,9 +932,9 @@ class Tracker:
                 self._score(theta_loc, scene, temporal=False),
                 self._score(theta_db, scene, temporal=False),
             )
-        if prm.loop.mode == "hybrid" and self._needs_reinit(
-            self._threshold_score(final, raw_best, scene)
-        ):
+        voted = final
+        level_m = self._threshold_score(final, raw_best, scene)
+        if prm.loop.mode == "hybrid" and self._needs_reinit(level_m):
             clock.lap("voting")
             # the heading is known here (continuous through the turn): one sign
             found = self._best_candidate(
@@ -950,7 +950,9 @@ class Tracker:
             clock.lap("voting")
             final, raw_best = self._swap_legs(final, raw_best, scene)
             clock.lap("local_opt")
-        self._track_level(self._threshold_score(final, raw_best, scene))
+        if final is not voted:  # re-initialised, repaired or legs exchanged
+            level_m = self._threshold_score(final, raw_best, scene)
+        self._track_level(level_m)
         return winner, final, (s_loc, s_db)
 
     def _repair(self, theta: FloatArray, score_m: float, scene: _Scene) -> tuple[FloatArray, float]:

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from posetrack.tracking.cloudgrid import CloudGrid, grid_bins
+from posetrack.tracking.cloudgrid import CloudGrid, grid_bins, nearest_in_grid
 from posetrack.tracking.prepare import PreparedFrame
 
 FloatArray = NDArray[np.float64]
@@ -40,6 +40,7 @@ __all__ = [
     "hypothesis_score",
     "mesh_to_cloud",
     "nearest_vertex_distances",
+    "nearest_vertices",
     "vote",
 ]
 
@@ -161,31 +162,42 @@ def nearest_vertex_distances(
     points_w: NDArray[np.floating], vertices_w: NDArray[np.floating]
 ) -> FloatArray:
     """Distance of each of a few points (n, 3) to its nearest mesh vertex (V, 3), (n,)
-    metres (``inf`` when there is no vertex); brute force in a compiled loop, the
-    cheapest for n <= 50 and V ~ 1200 (15 µs for 20 points, against 68 µs for numpy's
-    expanded ``|e|² - 2 e·v + |v|²``, which also loses digits to cancellation)."""
-    return _nearest_distances(
-        np.ascontiguousarray(points_w, dtype=np.float64),
-        np.ascontiguousarray(vertices_w, dtype=np.float64),
-    )
+    metres (``inf`` when there is no vertex); brute force in a compiled loop
+    (:func:`nearest_vertices`), the cheapest for n <= 50 and V ~ 1200 (25 µs for 20
+    points, against 68 µs for numpy's expanded ``|e|² - 2 e·v + |v|²``, which also loses
+    digits to cancellation)."""
+    v = np.ascontiguousarray(vertices_w, dtype=np.float64)
+    every = np.ones(v.shape[0], dtype=np.bool_)
+    dist, _ = nearest_vertices(np.ascontiguousarray(points_w, dtype=np.float64), v, every, np.inf)
+    return dist
 
 
 @numba.njit(cache=True)
-def _nearest_distances(points: FloatArray, verts: FloatArray) -> FloatArray:
-    """The kernel of :func:`nearest_vertex_distances`."""
-    out = np.full(points.shape[0], np.inf)
-    for p in range(points.shape[0]):
-        best = np.inf
-        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
+def nearest_vertices(
+    points: FloatArray, verts: FloatArray, vis: NDArray[np.bool_], cutoff: float
+) -> tuple[FloatArray, NDArray[np.int64]]:
+    """Per point, the distance to its nearest vertex of ``vis`` and that vertex; ``inf``
+    and ``-1`` when none lies within ``cutoff`` (brute force: a few hundred of each;
+    also the local optimisation's data-to-model pairs)."""
+    m = points.shape[0]
+    dist = np.full(m, np.inf)
+    vert = np.full(m, -1, dtype=np.int64)
+    c2 = cutoff * cutoff
+    for p in range(m):
+        best = c2
         for i in range(verts.shape[0]):
-            dx = verts[i, 0] - px
-            dy = verts[i, 1] - py
-            dz = verts[i, 2] - pz
+            if not vis[i]:
+                continue
+            dx = verts[i, 0] - points[p, 0]
+            dy = verts[i, 1] - points[p, 1]
+            dz = verts[i, 2] - points[p, 2]
             d2 = dx * dx + dy * dy + dz * dz
-            if d2 < best:
+            if d2 <= best:
                 best = d2
-        out[p] = math.sqrt(best)
-    return out
+                vert[p] = i
+        if vert[p] >= 0:
+            dist[p] = math.sqrt(best)
+    return dist, vert
 
 
 def cloud_to_mesh(extrema_w: NDArray[np.floating], vertices_w: NDArray[np.floating]) -> float:
@@ -213,8 +225,9 @@ def _capped_nearest_mean(points: FloatArray, verts: FloatArray, cutoff: float) -
     """Mean over ``points`` of min(distance to the nearest of ``verts``, ``cutoff``).
 
     The vertices are binned into a grid of cells at least ``cutoff`` wide
-    (:func:`~posetrack.tracking.cloudgrid.grid_bins`), so every vertex within
-    ``cutoff`` of a point lies in the 27 cells around the point's: about 1/15 of the
+    (:func:`~posetrack.tracking.cloudgrid.grid_bins`) and searched as the cloud's grid
+    is (:func:`~posetrack.tracking.cloudgrid.nearest_in_grid`): every vertex within
+    ``cutoff`` of a point lies in the 27 cells around the point's, about 1/15 of the
     brute-force distances for a body mesh at 0.1 m.
     """
     m = points.shape[0]
@@ -239,31 +252,11 @@ def _capped_nearest_mean(points: FloatArray, verts: FloatArray, cutoff: float) -
     for a in range(3):
         dims[a] = int((hi[a] - lo[a]) / h) + 1
     start, order = grid_bins(verts, lo, h, dims)
-    c2 = cutoff * cutoff
+    dist, idx = nearest_in_grid(points, verts, lo, h, dims, start, order, cutoff)
+    capped = math.sqrt(cutoff * cutoff)
     total = 0.0
     for p in range(m):
-        px, py, pz = points[p, 0], points[p, 1], points[p, 2]
-        best = c2
-        # the cells that can hold a vertex within cutoff (floor division, clipped)
-        x0 = max(int(np.floor((px - lo[0] - cutoff) / h)), 0)
-        x1 = min(int(np.floor((px - lo[0] + cutoff) / h)), dims[0] - 1)
-        y0 = max(int(np.floor((py - lo[1] - cutoff) / h)), 0)
-        y1 = min(int(np.floor((py - lo[1] + cutoff) / h)), dims[1] - 1)
-        z0 = max(int(np.floor((pz - lo[2] - cutoff) / h)), 0)
-        z1 = min(int(np.floor((pz - lo[2] + cutoff) / h)), dims[2] - 1)
-        for cx in range(x0, x1 + 1):
-            for cy in range(y0, y1 + 1):
-                for cz in range(z0, z1 + 1):
-                    c = (cx * dims[1] + cy) * dims[2] + cz
-                    for k in range(start[c], start[c + 1]):
-                        i = order[k]
-                        dx = verts[i, 0] - px
-                        dy = verts[i, 1] - py
-                        dz = verts[i, 2] - pz
-                        d2 = dx * dx + dy * dy + dz * dz
-                        if d2 < best:
-                            best = d2
-        total += math.sqrt(best)
+        total += dist[p] if idx[p] < n else capped
     return float(total / m)
 
 

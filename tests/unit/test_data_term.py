@@ -12,6 +12,7 @@ from posetrack.body.skeleton import JOINT_INDEX, forward_kinematics, group_slice
 from posetrack.errors import ConfigError
 from posetrack.tracking import localopt
 from posetrack.tracking.localopt import LocalOptParams, refine
+from posetrack.tracking.voting import nearest_vertices
 
 scene = test_localopt.scene  # the body facing the camera, on its front surface
 
@@ -22,7 +23,7 @@ def test_nearest_vertices_match_a_kdtree() -> None:
     vis = rng.random(60) < 0.6
     points = rng.uniform(-0.7, 0.7, size=(80, 3))
     cutoff = 0.25
-    dist, vert = localopt._nearest_vertices(points, verts, vis, cutoff)
+    dist, vert = nearest_vertices(points, verts, vis, cutoff)
     sel = np.flatnonzero(vis)
     d_ref, j_ref = cKDTree(verts[sel]).query(points, distance_upper_bound=cutoff)
     found = np.isfinite(d_ref)
@@ -41,7 +42,7 @@ def test_data_pairs_equal_the_dense_formula(scene: Scene) -> None:
     vis = np.arange(v.shape[0]) % 2 == 0
     points = scene.cloud[::97]
     cutoff, huber, alpha, weight = 0.08, 0.02, 0.3, 0.7
-    dist, vert = localopt._nearest_vertices(points, v, vis, cutoff)
+    dist, vert = nearest_vertices(points, v, vis, cutoff)
     assert 5 < int((vert >= 0).sum()) < points.shape[0]
     h = np.zeros((th.size, th.size))
     g = np.zeros(th.size)
