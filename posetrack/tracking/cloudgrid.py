@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["DEFAULT_CELL_M", "CloudGrid", "grid_bins", "nearest_in_grid"]
+__all__ = ["DEFAULT_CELL_M", "CloudGrid", "grid_bins", "nearest_in_grid", "nearest_point"]
 
 #: Edge of a grid cell, metres: about the spacing of the cloud's points at 2-5 m, so
 #: that the nearest point of a vertex on the surface lies in the first ring or two.
@@ -72,6 +72,12 @@ class CloudGrid:
         self._lo = lo.astype(np.float64)
         self._dims = (np.floor((hi - lo) / h).astype(np.int64) + 1).astype(np.int64)
         self._start, self._order = grid_bins(pts, self._lo, h, self._dims)
+
+    @property
+    def kernel_grid(self) -> tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray]:
+        """The grid as compiled code takes it: ``(points, lo, cell_m, dims, start,
+        order)`` (:func:`nearest_point`)."""
+        return (self.points, self._lo, self.cell_m, self._dims, self._start, self._order)
 
     def query(
         self,
@@ -158,61 +164,82 @@ def nearest_in_grid(
     bound: float,
 ) -> tuple[FloatArray, IntArray]:
     """The kernel of :meth:`CloudGrid.query`: the nearest of ``pts`` (binned by
-    :func:`grid_bins` into ``start`` / ``order``) to each of ``q`` nearer than ``bound``.
-
-    A point in a cell at Chebyshev cell distance ``d`` from the query's cell is at
-    least ``(d - 1) h`` away, so once ring ``r`` is searched no point beyond it is
-    nearer than ``r h``: stop when the best is within that, or ``r h`` reaches the
-    bound.
-    """
+    :func:`grid_bins` into ``start`` / ``order``) to each of ``q`` nearer than ``bound``
+    (:func:`nearest_point` for each)."""
     m = q.shape[0]
     n = pts.shape[0]
     dist = np.full(m, np.inf)
     idx = np.full(m, n, dtype=np.int64)
     if n == 0:
         return dist, idx
-    nx, ny, nz = dims[0], dims[1], dims[2]
     b2 = bound * bound if bound < np.inf else np.inf
     for p in range(m):
-        px, py, pz = q[p, 0], q[p, 1], q[p, 2]
-        # the query's cell, possibly outside the grid (floor, as integers)
-        qx = math.floor((px - lo[0]) / h)
-        qy = math.floor((py - lo[1]) / h)
-        qz = math.floor((pz - lo[2]) / h)
-        # rings nearer than the grid's box hold no cell; rings beyond its far corner none
-        r0 = max(0, max(-qx, qx - (nx - 1)), max(-qy, qy - (ny - 1)), max(-qz, qz - (nz - 1)))
-        r_end = max(qx, nx - 1 - qx, qy, ny - 1 - qy, qz, nz - 1 - qz)
-        best = b2
-        best_i = n
-        r = r0
-        while r <= r_end:
-            if r >= 1 and (r - 1) * h * ((r - 1) * h) >= best:
-                break  # every point of ring r and beyond is at least (r - 1) h away
-            x0, x1 = max(qx - r, 0), min(qx + r, nx - 1)
-            y0, y1 = max(qy - r, 0), min(qy + r, ny - 1)
-            z0, z1 = max(qz - r, 0), min(qz + r, nz - 1)
-            for cx in range(x0, x1 + 1):
-                ex = abs(cx - qx) == r
-                for cy in range(y0, y1 + 1):
-                    on_shell = ex or abs(cy - qy) == r
-                    # on the x-y shell every z of the box is in the ring; inside it only
-                    # the two z faces are (the cells within were searched already)
-                    cz = z0 if on_shell else qz - r
-                    while cz <= (z1 if on_shell else qz + r):
-                        if 0 <= cz < nz:
-                            c = (cx * ny + cy) * nz + cz
-                            for k in range(start[c], start[c + 1]):
-                                i = order[k]
-                                dx = pts[i, 0] - px
-                                dy = pts[i, 1] - py
-                                dz = pts[i, 2] - pz
-                                d2 = dx * dx + dy * dy + dz * dz
-                                if d2 < best or (d2 == best and best_i < n and i < best_i):
-                                    best = d2
-                                    best_i = i
-                        cz += 1 if on_shell else max(1, 2 * r)
-            r += 1
+        best, best_i = nearest_point(q[p, 0], q[p, 1], q[p, 2], pts, lo, h, dims, start, order, b2)
         if best_i < n:
             dist[p] = math.sqrt(best)
             idx[p] = best_i
     return dist, idx
+
+
+@numba.njit(cache=True)
+def nearest_point(
+    px: float,
+    py: float,
+    pz: float,
+    pts: FloatArray,
+    lo: FloatArray,
+    h: float,
+    dims: IntArray,
+    start: IntArray,
+    order: IntArray,
+    b2: float,
+) -> tuple[float, int]:
+    """The nearest of ``pts`` (N >= 1, binned as in :func:`nearest_in_grid`) to the point
+    ``(px, py, pz)`` whose squared distance is below ``b2``: (squared distance, index),
+    or ``(b2, N)`` when there is none; ties go to the lower index.
+
+    A point in a cell at Chebyshev cell distance ``d`` from the query's cell is at
+    least ``(d - 1) h`` away, so once ring ``r`` is searched no point beyond it is
+    nearer than ``r h``: stop when the best is within that, or ``r h`` reaches the
+    bound.
+    """
+    n = pts.shape[0]
+    nx, ny, nz = dims[0], dims[1], dims[2]
+    # the query's cell, possibly outside the grid (floor, as integers)
+    qx = math.floor((px - lo[0]) / h)
+    qy = math.floor((py - lo[1]) / h)
+    qz = math.floor((pz - lo[2]) / h)
+    # rings nearer than the grid's box hold no cell; rings beyond its far corner none
+    r0 = max(0, max(-qx, qx - (nx - 1)), max(-qy, qy - (ny - 1)), max(-qz, qz - (nz - 1)))
+    r_end = max(qx, nx - 1 - qx, qy, ny - 1 - qy, qz, nz - 1 - qz)
+    best = b2
+    best_i = n
+    r = r0
+    while r <= r_end:
+        if r >= 1 and (r - 1) * h * ((r - 1) * h) >= best:
+            break  # every point of ring r and beyond is at least (r - 1) h away
+        x0, x1 = max(qx - r, 0), min(qx + r, nx - 1)
+        y0, y1 = max(qy - r, 0), min(qy + r, ny - 1)
+        z0, z1 = max(qz - r, 0), min(qz + r, nz - 1)
+        for cx in range(x0, x1 + 1):
+            ex = abs(cx - qx) == r
+            for cy in range(y0, y1 + 1):
+                on_shell = ex or abs(cy - qy) == r
+                # on the x-y shell every z of the box is in the ring; inside it only
+                # the two z faces are (the cells within were searched already)
+                cz = z0 if on_shell else qz - r
+                while cz <= (z1 if on_shell else qz + r):
+                    if 0 <= cz < nz:
+                        c = (cx * ny + cy) * nz + cz
+                        for k in range(start[c], start[c + 1]):
+                            i = order[k]
+                            dx = pts[i, 0] - px
+                            dy = pts[i, 1] - py
+                            dz = pts[i, 2] - pz
+                            d2 = dx * dx + dy * dy + dz * dz
+                            if d2 < best or (d2 == best and best_i < n and i < best_i):
+                                best = d2
+                                best_i = i
+                    cz += 1 if on_shell else max(1, 2 * r)
+        r += 1
+    return best, best_i

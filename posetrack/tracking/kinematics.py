@@ -47,6 +47,7 @@ dispatch plus the loops).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -70,13 +71,30 @@ from posetrack.body.vertex_sets import correspondence_vertices
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
+#: :attr:`SkinModel.tables`, the model as the compiled kernels take it.
+KinematicTables = tuple[
+    FloatArray, IntArray, IntArray, IntArray, IntArray, IntArray, FloatArray, FloatArray,
+    FloatArray, FloatArray, IntArray, FloatArray, IntArray, IntArray, IntArray, FloatArray,
+    FloatArray, IntArray, IntArray,
+]  # fmt: skip
+#: The segment frames of one pose (:func:`pose_kernel`): rotations, translations, DOF
+#: axes and DOF pivots.
+SegmentFrames = tuple[FloatArray, FloatArray, FloatArray, FloatArray]
+
 __all__ = [
     "DOF_AXES",
     "DOF_ROOT_ROTATION",
     "DOF_ROTVEC",
     "DOF_TRANSLATION",
+    "KinematicTables",
+    "SegmentFrames",
     "SkinModel",
+    "apply_update_kernel",
+    "compact_jacobian_kernel",
+    "difference_kernel",
+    "pose_kernel",
     "rest_vertex_normals",
+    "skin_jacobian_kernel",
 ]
 
 #: Codes of :attr:`SkinModel.dof_kind`.
@@ -153,6 +171,10 @@ class SkinModel:
         non-zero (padded with ``-1``).
     vertex_n_dofs : (n,) int64
         Number of valid entries of each row of ``vertex_dofs``.
+    vertex_bone_slots : (n, K, L) int64
+        Where bone ``bone_ids[i, k]``'s DOF ``bone_dofs[b, m]`` sits in row ``i`` of
+        ``vertex_dofs`` (``-1`` beyond ``bone_n_dofs[b]``): the column of the compact
+        Jacobian (:func:`compact_jacobian_kernel`).
     lower, upper : (42,) float64
         Box limits of θ (:func:`~posetrack.body.skeleton.theta_limits`).
     """
@@ -179,6 +201,7 @@ class SkinModel:
     dominant_bone: IntArray
     vertex_dofs: IntArray
     vertex_n_dofs: IntArray
+    vertex_bone_slots: IntArray
     lower: FloatArray
     upper: FloatArray
 
@@ -223,6 +246,36 @@ class SkinModel:
     def n_vertices(self) -> int:
         """Number of vertices ``n`` of the subset."""
         return int(self.vertex_ids.shape[0])
+
+    @functools.cached_property
+    def tables(self) -> KinematicTables:
+        """The tables the compiled kernels take, as one tuple: ``(offsets_m, parents,
+        joint_group, group_kind, group_start, group_size, group_axes, rest_pivots_m,
+        rest_vertices_m, rest_normals, bone_ids, bone_weights, dominant_bone, bone_dofs,
+        bone_n_dofs, lower, upper, vertex_bone_slots, vertex_dofs)``
+        (:func:`skin_jacobian_kernel`, :func:`pose_kernel`, :func:`compact_jacobian_kernel`,
+        :func:`apply_update_kernel`, :func:`difference_kernel`)."""
+        return (
+            self.offsets_m,
+            self.parents,
+            self.joint_group,
+            self.group_kind,
+            self.group_start,
+            self.group_size,
+            self.group_axes,
+            self.rest_pivots_m,
+            self.rest_vertices_m,
+            self.rest_normals,
+            self.bone_ids,
+            self.bone_weights,
+            self.dominant_bone,
+            self.bone_dofs,
+            self.bone_n_dofs,
+            self.lower,
+            self.upper,
+            self.vertex_bone_slots,
+            self.vertex_dofs,
+        )
 
     def kinematics(self, theta: NDArray[np.floating]) -> tuple[FloatArray, FloatArray]:
         """Forward kinematics of one pose.
@@ -281,28 +334,10 @@ class SkinModel:
             docstring); metres per metre for the root translation, metres per radian
             otherwise.
         """
-        j, r, ax, pv = self._fk(_theta1(theta))
-        t = _bone_transforms(j, r, self.parents, self.rest_pivots_m)
-        verts: FloatArray = _skin_kernel(
-            r, t, self.rest_vertices_m, self.bone_ids, self.bone_weights
+        out: tuple[FloatArray, FloatArray, FloatArray] = skin_jacobian_kernel(
+            _theta1(theta), self.tables
         )
-        jac: FloatArray
-        normals: FloatArray
-        jac, normals = _jacobian_kernel(
-            r,
-            t,
-            ax,
-            pv,
-            self.rest_vertices_m,
-            self.rest_normals,
-            self.bone_ids,
-            self.bone_weights,
-            self.dominant_bone,
-            self.bone_dofs,
-            self.bone_n_dofs,
-            N_DOF,
-        )
-        return verts, normals, jac
+        return out
 
     def apply_update(self, theta: NDArray[np.floating], delta: NDArray[np.floating]) -> FloatArray:
         """The pose after a step (the result of :func:`posetrack.body.ik.apply_update`).
@@ -320,14 +355,7 @@ class SkinModel:
         (42,) float64
             The new pose, clipped to ``lower`` / ``upper``.
         """
-        out: FloatArray = _apply_update_kernel(
-            _theta1(theta),
-            _theta1(delta, "delta"),
-            self.group_kind,
-            self.group_start,
-            self.lower,
-            self.upper,
-        )
+        out: FloatArray = apply_update_kernel(_theta1(theta), _theta1(delta, "delta"), self.tables)
         return out
 
     def difference(
@@ -348,8 +376,8 @@ class SkinModel:
         (42,) float64
             Metres for the root translation, radians otherwise.
         """
-        out: FloatArray = _difference_kernel(
-            _theta1(theta), _theta1(theta_ref, "theta_ref"), self.group_kind, self.group_start
+        out: FloatArray = difference_kernel(
+            _theta1(theta), _theta1(theta_ref, "theta_ref"), self.tables
         )
         return out
 
@@ -441,6 +469,22 @@ def _vertex_dofs(
     return vertex_dofs, vertex_n_dofs
 
 
+def _bone_slots(
+    vertex_dofs: IntArray, bone_ids: IntArray, bone_dofs: IntArray, bone_n_dofs: IntArray
+) -> IntArray:
+    """:attr:`SkinModel.vertex_bone_slots`: per vertex, bone and bone DOF, its position in
+    the vertex's row of ``vertex_dofs`` (-1 where the bone has no such DOF)."""
+    n, k = bone_ids.shape
+    slots = np.full((n, k, bone_dofs.shape[1]), -1, dtype=np.int64)
+    for i in range(n):
+        pos = {int(d): a for a, d in enumerate(vertex_dofs[i]) if d >= 0}
+        for j in range(k):
+            b = int(bone_ids[i, j])
+            for m in range(int(bone_n_dofs[b])):
+                slots[i, j, m] = pos.get(int(bone_dofs[b, m]), -1)
+    return slots
+
+
 def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None) -> SkinModel:
     """The tables of :meth:`SkinModel.build`."""
     ids = correspondence_vertices(mesh) if vertex_ids is None else np.asarray(vertex_ids)
@@ -492,6 +536,7 @@ def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None)
         "dominant_bone": dominant,
         "vertex_dofs": vertex_dofs,
         "vertex_n_dofs": vertex_n_dofs,
+        "vertex_bone_slots": _bone_slots(vertex_dofs, bone_ids, bone_dofs, bone_n_dofs),
         "lower": np.ascontiguousarray(lo),
         "upper": np.ascontiguousarray(hi),
     }
@@ -826,3 +871,111 @@ def _difference_kernel(
         e[s + 1] = v[1]
         e[s + 2] = v[2]
     return e
+
+
+@numba.njit(cache=True)
+def skin_jacobian_kernel(
+    theta: FloatArray, tables: KinematicTables
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """:meth:`SkinModel.skin_jacobian` as a kernel on :attr:`SkinModel.tables`:
+    vertices (n, 3), posed normals (n, 3) and the Jacobian (n, 3, D)."""
+    (offsets, parents, joint_group, group_kind, group_start, group_size, group_axes,
+     rest_pivots, rest, rest_normals, bone_ids, bone_weights, dominant, bone_dofs,
+     bone_n_dofs) = tables[:15]  # fmt: skip
+    j, r, ax, pv = _kinematics_kernel(
+        theta, offsets, parents, joint_group, group_kind, group_start, group_size, group_axes
+    )
+    t = _bone_transforms(j, r, parents, rest_pivots)
+    verts = _skin_kernel(r, t, rest, bone_ids, bone_weights)
+    jac, normals = _jacobian_kernel(
+        r, t, ax, pv, rest, rest_normals, bone_ids, bone_weights, dominant, bone_dofs,
+        bone_n_dofs, theta.shape[0],
+    )  # fmt: skip
+    return verts, normals, jac
+
+
+@numba.njit(cache=True)
+def apply_update_kernel(
+    theta: FloatArray, delta: FloatArray, tables: KinematicTables
+) -> FloatArray:
+    """:meth:`SkinModel.apply_update` as a kernel on :attr:`SkinModel.tables`."""
+    group_kind, group_start, lower, upper = tables[3], tables[4], tables[15], tables[16]
+    return _apply_update_kernel(theta, delta, group_kind, group_start, lower, upper)
+
+
+@numba.njit(cache=True)
+def difference_kernel(
+    theta: FloatArray, theta_ref: FloatArray, tables: KinematicTables
+) -> FloatArray:
+    """:meth:`SkinModel.difference` as a kernel on :attr:`SkinModel.tables`."""
+    return _difference_kernel(theta, theta_ref, tables[3], tables[4])
+
+
+@numba.njit(cache=True)
+def pose_kernel(
+    theta: FloatArray, tables: KinematicTables
+) -> tuple[FloatArray, FloatArray, SegmentFrames]:
+    """Skinned vertices (n, 3) and posed normals (n, 3) of one pose, as
+    :func:`skin_jacobian_kernel` gives them, and the segment frames ``(rot, trans,
+    axes, pivots)`` :func:`compact_jacobian_kernel` needs for the Jacobian."""
+    (offsets, parents, joint_group, group_kind, group_start, group_size, group_axes,
+     rest_pivots, rest, rest_normals, bone_ids, bone_weights, dominant) = tables[:13]  # fmt: skip
+    j, r, ax, pv = _kinematics_kernel(
+        theta, offsets, parents, joint_group, group_kind, group_start, group_size, group_axes
+    )
+    t = _bone_transforms(j, r, parents, rest_pivots)
+    verts = _skin_kernel(r, t, rest, bone_ids, bone_weights)
+    n = rest.shape[0]
+    normals = np.empty((n, 3))
+    for i in range(n):
+        b = dominant[i]
+        for c in range(3):
+            normals[i, c] = (
+                r[b, c, 0] * rest_normals[i, 0]
+                + r[b, c, 1] * rest_normals[i, 1]
+                + r[b, c, 2] * rest_normals[i, 2]
+            )
+    return verts, normals, (r, t, ax, pv)
+
+
+@numba.njit(cache=True)
+def compact_jacobian_kernel(
+    frames: SegmentFrames,
+    tables: KinematicTables,
+) -> FloatArray:
+    """The Jacobian of :func:`skin_jacobian_kernel` in compact columns, (n, 3, M):
+    column ``a`` of vertex ``i`` is DOF ``vertex_dofs[i, a]`` (the others of a vertex
+    are zero), summed in the same order, so the values are the same to the bit.
+    ``frames`` as :func:`pose_kernel` returns them."""
+    rot, trans, axes, piv = frames
+    rest, bone_ids, bone_weights = tables[8], tables[10], tables[11]
+    bone_n_dofs, slots, vertex_dofs = tables[14], tables[17], tables[18]
+    n, nk = bone_ids.shape
+    jac = np.zeros((n, 3, vertex_dofs.shape[1]))
+    for i in range(n):
+        for c in range(3):
+            jac[i, c, c] = 1.0  # the root translation: the first three of every row
+        for k in range(nk):
+            w = bone_weights[i, k]
+            if w == 0.0:
+                continue
+            b = bone_ids[i, k]
+            x0 = rot[b, 0, 0] * rest[i, 0] + rot[b, 0, 1] * rest[i, 1] + rot[b, 0, 2] * rest[i, 2]
+            x1 = rot[b, 1, 0] * rest[i, 0] + rot[b, 1, 1] * rest[i, 1] + rot[b, 1, 2] * rest[i, 2]
+            x2 = rot[b, 2, 0] * rest[i, 0] + rot[b, 2, 1] * rest[i, 1] + rot[b, 2, 2] * rest[i, 2]
+            x0 += trans[b, 0]
+            x1 += trans[b, 1]
+            x2 += trans[b, 2]
+            for m in range(bone_n_dofs[b]):
+                d = tables[13][b, m]
+                a = slots[i, k, m]
+                d0 = x0 - piv[d, 0]
+                d1 = x1 - piv[d, 1]
+                d2 = x2 - piv[d, 2]
+                a0 = axes[d, 0]
+                a1 = axes[d, 1]
+                a2 = axes[d, 2]
+                jac[i, 0, a] += w * (a1 * d2 - a2 * d1)
+                jac[i, 1, a] += w * (a2 * d0 - a0 * d2)
+                jac[i, 2, a] += w * (a0 * d1 - a1 * d0)
+    return jac

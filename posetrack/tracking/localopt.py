@@ -24,8 +24,12 @@ every pose), ``V`` the vertices that face the camera and Λ a small prior.  Each
 4. skins the candidate, re-finds its correspondences (one nearest-point query) and accepts the
    step only if E decreases; then ``μ ← μ · damping_decrease``, else the pose stays and
    ``μ ← μ · damping_increase``.  The correspondences of an accepted candidate are
-   those of the next iteration, so an iteration costs one Jacobian, one 42 × 42 solve
-   and one nearest-point query.
+   those of the next iteration, so an iteration costs one skinning, one 42 × 42 solve
+   and one nearest-point query, and one Jacobian when its start pose is new.
+
+The loop runs as one compiled kernel (:func:`_lm_kernel`); the Jacobian is kept in
+compact columns, only the DOFs that move each vertex
+(:func:`~posetrack.tracking.kinematics.compact_jacobian_kernel`).
 
 Step metric **[choice]**
     ``W_i = α I + (1 − α) n_i n_iᵀ`` with the posed vertex normal ``n_i`` and
@@ -107,9 +111,16 @@ from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_slice
 from posetrack.errors import ConfigError
-from posetrack.tracking.cloudgrid import CloudGrid
-from posetrack.tracking.kinematics import SkinModel
-from posetrack.tracking.voting import OcclusionMap, nearest_vertices
+from posetrack.tracking.cloudgrid import CloudGrid, nearest_point
+from posetrack.tracking.kinematics import (
+    KinematicTables,
+    SkinModel,
+    apply_update_kernel,
+    compact_jacobian_kernel,
+    difference_kernel,
+    pose_kernel,
+)
+from posetrack.tracking.voting import OcclusionMap, hidden_behind, nearest_vertices
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -441,16 +452,18 @@ def _normal_equations(
     tangential: float,
     vertex_dofs: IntArray,
     vertex_n_dofs: IntArray,
+    n_dof: int,
 ) -> tuple[FloatArray, FloatArray, int]:
     """``H = Σ w_i J_iᵀ W_i J_i`` (D, D), ``g = Σ w_i J_iᵀ W_i r_i`` (D,), the count used.
 
     ``w_i`` is the IRLS weight of the truncated Huber cost (1 up to ``huber``, then
     ``huber / d``, 0 beyond ``tau`` or outside ``mask``);
     ``W_i = α I + (1 − α) n_i n_iᵀ`` with ``α = tangential`` and ``n_i`` the vertex
-    normal.  Only the DOFs of ``vertex_dofs`` are visited (the other Jacobian columns of
-    a vertex are zero).  Vertex ``i`` is paired with cloud point ``idx[i]``.
+    normal.  ``jac`` (n, 3, M) is the compact Jacobian
+    (:func:`~posetrack.tracking.kinematics.compact_jacobian_kernel`: column ``a`` of
+    vertex ``i`` is DOF ``vertex_dofs[i, a]``; the other DOFs do not move it), ``n_dof``
+    the number of DOFs D.  Vertex ``i`` is paired with cloud point ``idx[i]``.
     """
-    n_dof = jac.shape[2]
     hmat = np.zeros((n_dof, n_dof))
     g = np.zeros(n_dof)
     proj = np.empty(n_dof)
@@ -525,8 +538,8 @@ def _accumulate(
     proj: FloatArray,
 ) -> None:
     """Add one pair (vertex ``i``, point ``p`` at distance ``d``) to the upper triangle
-    of ``H`` and to ``g``, in place (``proj``: scratch of at least the vertex's DOF
-    count)."""
+    of ``H`` and to ``g``, in place (``jac`` compact as in :func:`_normal_equations`;
+    ``proj``: scratch of at least the vertex's DOF count)."""
     h = min(huber, tau)
     w = weight if d <= h else weight * h / d
     al = tangential
@@ -540,20 +553,18 @@ def _accumulate(
     rn = n0 * r0 + n1 * r1 + n2 * r2
     m = vertex_n_dofs[i]
     for a in range(m):
-        da = vertex_dofs[i, a]
-        proj[a] = n0 * jac[i, 0, da] + n1 * jac[i, 1, da] + n2 * jac[i, 2, da]
+        proj[a] = n0 * jac[i, 0, a] + n1 * jac[i, 1, a] + n2 * jac[i, 2, a]
     for a in range(m):
         da = vertex_dofs[i, a]
-        j0 = jac[i, 0, da]
-        j1 = jac[i, 1, da]
-        j2 = jac[i, 2, da]
+        j0 = jac[i, 0, a]
+        j1 = jac[i, 1, a]
+        j2 = jac[i, 2, a]
         pa = proj[a]
         g[da] += w * (al * (j0 * r0 + j1 * r1 + j2 * r2) + be * pa * rn)
         for b in range(a, m):
             db = vertex_dofs[i, b]
             hmat[da, db] += w * (
-                al * (j0 * jac[i, 0, db] + j1 * jac[i, 1, db] + j2 * jac[i, 2, db])
-                + be * pa * proj[b]
+                al * (j0 * jac[i, 0, b] + j1 * jac[i, 1, b] + j2 * jac[i, 2, b]) + be * pa * proj[b]
             )
 
 
@@ -575,18 +586,38 @@ def _damped_step(
     for k in range(n):
         a[k, k] += mu * hmat[k, k] + eps
     rhs = -(g + lam @ e)
-    # in-place Cholesky a = L L^T (lower triangle)
+    # in-place Cholesky a = L L^T (lower triangle); the entries below the diagonal of
+    # a column are independent sums, computed four at a time (each still sums its
+    # terms in the order k = 0, 1, ...: the textbook loop's result to the bit)
     for j in range(n):
         s = a[j, j]
         for k in range(j):
             s -= a[j, k] * a[j, k]
         d = math.sqrt(max(s, 1e-300))
         a[j, j] = d
-        for i in range(j + 1, n):
+        i = j + 1
+        while i + 3 < n:
+            t0 = a[i, j]
+            t1 = a[i + 1, j]
+            t2 = a[i + 2, j]
+            t3 = a[i + 3, j]
+            for k in range(j):
+                ajk = a[j, k]
+                t0 -= a[i, k] * ajk
+                t1 -= a[i + 1, k] * ajk
+                t2 -= a[i + 2, k] * ajk
+                t3 -= a[i + 3, k] * ajk
+            a[i, j] = t0 / d
+            a[i + 1, j] = t1 / d
+            a[i + 2, j] = t2 / d
+            a[i + 3, j] = t3 / d
+            i += 4
+        while i < n:
             t = a[i, j]
             for k in range(j):
                 t -= a[i, k] * a[j, k]
             a[i, j] = t / d
+            i += 1
     x = rhs.copy()
     for i in range(n):  # L y = rhs
         t = x[i]
@@ -616,97 +647,203 @@ def _total_cost(
 
 # --------------------------------------------------------------------------- driver
 
-
-def _query(
-    tree: cKDTree | CloudGrid, verts: FloatArray, which: NDArray[np.bool_], tau: float
-) -> tuple[FloatArray, IntArray]:
-    """Nearest cloud point of the vertices in ``which`` within ``tau``.
-
-    Returns distances (n,) (``inf`` beyond ``tau`` and for vertices not queried) and
-    indices (n,) (``tree.n`` where there is none).
-    """
-    n = verts.shape[0]
-    dist = np.full(n, np.inf)
-    idx = np.full(n, tree.n, dtype=np.int64)
-    sel = np.flatnonzero(which)
-    if sel.size:
-        d, i = tree.query(verts[sel], k=1, workers=1, distance_upper_bound=tau)
-        dist[sel] = d
-        idx[sel] = i
-    return dist, idx
-
-
 #: With an occlusion map, hidden vertices are left out only while they are at most this
 #: share of the facing ones: a pose that has slipped behind the data as a whole (its
 #: front behind the observed surface) is pulled back as without the map.
 MAX_HIDDEN_SHARE = 0.5
 
 
-def _unoccluded(
-    facing: NDArray[np.bool_], verts: FloatArray, occlusion: OcclusionMap | None
+@numba.njit(cache=True)
+def _used_vertices(
+    verts: FloatArray,
+    normals: FloatArray,
+    min_cos: float,
+    vis_on: bool,
+    occ: tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float],
 ) -> NDArray[np.bool_]:
-    """The facing vertices less those the observed surface hides (``MAX_HIDDEN_SHARE``)."""
-    if occlusion is None:
+    """The facing vertices (:func:`_facing`) less those the observed surface hides,
+    unless those are more than :data:`MAX_HIDDEN_SHARE` of the facing ones; ``occ`` is
+    ``(enabled, depth_z, fx, fy, cx, cy, centroid_w, scale, margin_m)`` of an
+    :class:`~posetrack.tracking.voting.OcclusionMap` (:func:`_occlusion_tuple`)."""
+    facing = _facing(verts, normals, min_cos, vis_on)
+    enabled, depth_z, fx, fy, cx, cy, centroid, scale, margin = occ
+    if not enabled:
         return facing
-    hidden = occlusion.hidden(verts) & facing
-    if np.count_nonzero(hidden) > MAX_HIDDEN_SHARE * np.count_nonzero(facing):
+    hidden = hidden_behind(verts, depth_z, fx, fy, cx, cy, centroid, scale, margin)
+    n_facing = 0
+    n_hidden = 0
+    for i in range(facing.shape[0]):
+        if facing[i]:
+            n_facing += 1
+            if hidden[i]:
+                n_hidden += 1
+    if n_hidden > MAX_HIDDEN_SHARE * n_facing:
         return facing
-    return facing & ~hidden
+    out = facing.copy()
+    for i in range(out.shape[0]):
+        if hidden[i]:
+            out[i] = False
+    return out
 
 
-class _DataToModel:
-    """The data-to-model term of one refinement (``data_weight``): sampled cloud points,
-    each paired with its nearest used vertex."""
+@numba.njit(cache=True)
+def _nearest_cloud(
+    verts: FloatArray,
+    which: NDArray[np.bool_],
+    grid: tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray],
+    tau: float,
+) -> tuple[FloatArray, IntArray]:
+    """Nearest cloud point (grid of :class:`~posetrack.tracking.cloudgrid.CloudGrid`:
+    ``(points, lo, cell_m, dims, start, order)``) of the vertices in ``which`` within
+    ``tau``: distances (n,) (``inf`` beyond ``tau`` and for vertices not asked) and
+    indices (n,) (the cloud's size N where there is none)."""
+    pts, lo, h, dims, start, order = grid
+    n_pts = pts.shape[0]
+    n = verts.shape[0]
+    dist = np.full(n, np.inf)
+    idx = np.full(n, n_pts, dtype=np.int64)
+    b2 = tau * tau if tau < np.inf else np.inf
+    for i in range(n):
+        if which[i]:
+            best, best_i = nearest_point(
+                verts[i, 0], verts[i, 1], verts[i, 2], pts, lo, h, dims, start, order, b2
+            )
+            if best_i < n_pts:
+                dist[i] = math.sqrt(best)
+                idx[i] = best_i
+    return dist, idx
 
-    def __init__(self, samples: FloatArray, prm: LocalOptParams):
-        self.samples = samples
-        self.weight = float(prm.data_weight)
-        self.cutoff_m = float(prm.data_cutoff_m)
-        self.huber_m = float(prm.huber_m)
-        self.tangential = float(prm.tangential_weight)
 
-    @classmethod
-    def of(cls, cloud: FloatArray, prm: LocalOptParams) -> _DataToModel | None:
-        """The term of a refinement of ``cloud``; None when ``data_weight`` or
-        ``data_iterations`` is 0.
+@numba.njit(cache=True)
+def _data_to_model(
+    samples: FloatArray, verts: FloatArray, vis: NDArray[np.bool_], cutoff: float,
+    huber: float, weight: float,
+) -> tuple[FloatArray, IntArray, float]:  # fmt: skip
+    """The data-to-model pairs of the samples (:func:`nearest_vertices` among the
+    vertices of ``vis``): distances, vertices and the weighted cost, m²."""
+    dist, vert = nearest_vertices(samples, verts, vis, cutoff)
+    every = np.ones(dist.shape[0], dtype=np.bool_)
+    return dist, vert, weight * _robust_cost(dist, every, cutoff, huber)
 
-        The samples are every ``N // data_samples``-th point, the first
-        ``data_samples`` of them, which leaves out up to ``data_samples`` points at the
-        end of the cloud (its bottom rows).  Spread evenly over the whole cloud instead
-        (:func:`~posetrack.tracking.voting.data_samples`, as the vote's term is), the
-        tracker measured worse: seeds 0-1 / 2-3 43.7 / 44.6 against 43.0 / 42.8 mm.
-        """
-        if prm.data_weight <= 0.0 or prm.data_iterations == 0:
-            return None
-        step = max(1, cloud.shape[0] // prm.data_samples)
-        return cls(np.ascontiguousarray(cloud[::step][: prm.data_samples]), prm)
 
-    def _cost(self, dist: FloatArray) -> float:
-        every = np.ones(dist.shape[0], dtype=np.bool_)
-        return self.weight * float(_robust_cost(dist, every, self.cutoff_m, self.huber_m))
+@numba.njit(cache=True)
+def _lm_kernel(
+    th0: FloatArray,
+    tables: KinematicTables,
+    vertex_dofs: IntArray,
+    vertex_n_dofs: IntArray,
+    cloud: FloatArray,
+    grid: tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray],
+    occ: tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float],
+    samples: FloatArray,
+    lam: FloatArray,
+    taus: FloatArray,
+    settings: FloatArray,
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, int, int]:
+    """The iterations of :func:`refine` (module docstring) in one compiled loop, on
+    the cloud (N, 3) whose nearest points ``grid`` finds.
 
-    def cost(self, verts: FloatArray, vis: NDArray[np.bool_]) -> float:
-        """The term's weighted cost at ``verts`` (pairs with the vertices of ``vis``), m²."""
-        return self._cost(nearest_vertices(self.samples, verts, vis, self.cutoff_m)[0])
-
-    def add_to(
-        self,
-        hmat: FloatArray,
-        g: FloatArray,
-        jac: FloatArray,
-        verts: FloatArray,
-        normals: FloatArray,
-        vis: NDArray[np.bool_],
-        model: SkinModel,
-    ) -> tuple[float, int]:
-        """Add the term's normal equations to ``hmat`` and ``g`` (in place); returns its
-        weighted cost, m², and the number of pairs."""
-        dist, vert = nearest_vertices(self.samples, verts, vis, self.cutoff_m)
-        _add_data_pairs(
-            hmat, g, jac, verts, normals, self.samples, vert, dist, self.cutoff_m,
-            self.huber_m, self.tangential, self.weight, model.vertex_dofs, model.vertex_n_dofs,
+    ``settings`` holds ``(huber_m, tangential_weight, use_visibility, facing_min_cos,
+    damping, damping_decrease, damping_increase, step_tolerance, data_iterations,
+    data_weight, data_cutoff_m)``; ``samples`` (m, 3) are the data-to-model term's
+    points (none: the term is off).  Returns the pose, the distances (n,) and mask
+    (n,) of its correspondences, ``θ ⊖ θ₀``, the iterations run and those accepted.
+    """
+    huber, tangential = settings[0], settings[1]
+    vis_on, min_cos = settings[2] != 0.0, settings[3]
+    mu, mu_down, mu_up, step_tol = settings[4], settings[5], settings[6], settings[7]
+    data_its, d_weight, d_cutoff = int(settings[8]), settings[9], settings[10]
+    # start inside the limits; the prior pulls towards this clipped start
+    th0 = apply_update_kernel(th0, np.zeros(th0.shape[0]), tables)
+    theta = th0.copy()
+    verts, normals, frames = pose_kernel(theta, tables)
+    jac = np.empty((0, 3, 0))
+    stale = True  # the Jacobian is computed when an iteration needs it
+    n_dof = th0.shape[0]
+    vis = _used_vertices(verts, normals, min_cos, vis_on, occ)
+    dist, idx = _nearest_cloud(verts, vis, grid, taus[0])
+    e = np.zeros(n_dof)
+    n_it = 0
+    n_acc = 0
+    for it in range(taus.shape[0]):
+        tau = taus[it]
+        d2m = it < data_its and samples.shape[0] > 0
+        if stale:
+            jac = compact_jacobian_kernel(frames, tables)
+            stale = False
+        hmat, g, used = _normal_equations(
+            jac, verts, normals, cloud, idx, dist, vis, tau, huber, tangential, vertex_dofs,
+            vertex_n_dofs, n_dof,
         )  # fmt: skip
-        return self._cost(dist), int(np.count_nonzero(vert >= 0))
+        cost = _total_cost(dist, vis, tau, huber, e, lam)
+        if d2m:
+            d_dist, d_vert, d_cost = _data_to_model(samples, verts, vis, d_cutoff, huber, d_weight)
+            _add_data_pairs(
+                hmat, g, jac, verts, normals, samples, d_vert, d_dist, d_cutoff, huber,
+                tangential, d_weight, vertex_dofs, vertex_n_dofs,
+            )  # fmt: skip
+            cost += d_cost
+            for p in range(d_vert.shape[0]):
+                if d_vert[p] >= 0:
+                    used += 1
+        if used == 0:
+            break
+        delta = _damped_step(hmat, g, lam, e, mu)
+        n_it += 1
+        cand = apply_update_kernel(theta, delta, tables)
+        c_verts, c_normals, c_frames = pose_kernel(cand, tables)
+        c_vis = _used_vertices(c_verts, c_normals, min_cos, vis_on, occ)
+        # the candidate's cost uses the current mask; its own mask is needed if accepted
+        c_dist, c_idx = _nearest_cloud(c_verts, vis | c_vis, grid, tau)
+        c_e = difference_kernel(cand, th0, tables)
+        c_cost = _total_cost(c_dist, vis, tau, huber, c_e, lam)
+        if d2m:
+            c_cost += _data_to_model(samples, c_verts, vis, d_cutoff, huber, d_weight)[2]
+        if c_cost < cost:
+            n_acc += 1
+            theta, verts, normals, frames, vis = cand, c_verts, c_normals, c_frames, c_vis
+            stale = True
+            dist, idx, e = c_dist, c_idx, c_e
+            mu = max(mu * mu_down, 1e-12)
+            if np.abs(delta).max() < step_tol:
+                break
+        else:
+            mu = min(mu * mu_up, 1e12)
+    return theta, dist, vis, e, n_it, n_acc
+
+
+_NO_DEPTH = np.full((1, 1), np.inf)
+_NO_CENTROID = np.zeros(3)
+
+
+def _occlusion_tuple(
+    occlusion: OcclusionMap | None,
+) -> tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float]:
+    """The occlusion map as :func:`_used_vertices` takes it (disabled for None)."""
+    if occlusion is None:
+        return (False, _NO_DEPTH, 1.0, 1.0, 0.0, 0.0, _NO_CENTROID, 1.0, 0.0)
+    o = occlusion
+    return (
+        True, np.ascontiguousarray(o.depth_z, dtype=np.float64), float(o.fx), float(o.fy),
+        float(o.cx), float(o.cy), np.ascontiguousarray(o.centroid_w, dtype=np.float64),
+        float(o.scale), float(o.margin_m),
+    )  # fmt: skip
+
+
+def _data_samples(cloud: FloatArray, prm: LocalOptParams) -> FloatArray:
+    """The data-to-model term's cloud points (m, 3); none when ``data_weight`` or
+    ``data_iterations`` is 0.
+
+    The samples are every ``N // data_samples``-th point, the first ``data_samples``
+    of them, which leaves out up to ``data_samples`` points at the end of the cloud
+    (its bottom rows).  Spread evenly over the whole cloud instead
+    (:func:`~posetrack.tracking.voting.data_samples`, as the vote's term is), the
+    tracker measured worse: seeds 0-1 / 2-3 43.7 / 44.6 against 43.0 / 42.8 mm.
+    """
+    if prm.data_weight <= 0.0 or prm.data_iterations == 0:
+        return np.zeros((0, 3))
+    step = max(1, cloud.shape[0] // prm.data_samples)
+    return np.ascontiguousarray(cloud[::step][: prm.data_samples])
 
 
 def refine(
@@ -726,6 +863,8 @@ def refine(
     cloud_tree : CloudGrid or scipy.spatial.cKDTree
         Nearest-point index over ``cloud_w`` (built once per frame and shared by every
         refinement; the tracker's is a :class:`~posetrack.tracking.cloudgrid.CloudGrid`).
+        For a kd-tree a grid over ``cloud_w`` is built (0.1-0.2 ms): the compiled loop
+        searches a grid; both give the same distances.
     cloud_w : (N, 3) float
         The cloud points, metres, frame ``W`` (camera at the origin looking along −Z).
     model : SkinModel
@@ -746,15 +885,15 @@ def refine(
     Notes
     -----
     Cost, after compilation, on one core (Xeon, 151 C_χ vertices of which about 70
-    face the camera, 5,600 cloud points): about 0.8 ms for 5 iterations and 0.9 ms for
-    the default 6 with a kd-tree; about half of it was the kd-tree queries (one per
-    iteration plus one at the start), the rest the Jacobians (~22 µs each), the 42 × 42
-    systems (~26 µs each) and Python overhead.  The tracker's
-    :class:`~posetrack.tracking.cloudgrid.CloudGrid` answers the same queries in about
-    a third of the time.  The data-to-model term adds, in each of its iterations,
-    two brute-force searches of the nearest vertex of its 64 samples (current pose and
-    candidate) and their normal equations; with it the tracker spends 1.06× the CPU
-    time per frame (walk_sr4000 + jumps_sr4000, interleaved on one core).
+    face the camera, 1,000-2,000 cloud points, the tracker's refinements of
+    walk_sr4000): 0.93 ms a refinement on average (2-14 iterations), 1.9× faster than
+    the same iterations driven from Python (1.75 ms), with the same results to the
+    bit.  Per iteration about 24 µs go to the normal equations, 18 µs to the
+    nearest-point query, 14 µs to skinning and 14 µs to the Jacobian (after an
+    accepted step only), 12 µs to the 42 × 42 solve; the data-to-model term adds
+    10 µs, in each of its iterations, for each of two brute-force searches of the
+    nearest vertex of its 64 samples (current pose and candidate), and their normal
+    equations.
 
     Examples
     --------
@@ -805,68 +944,31 @@ def _levenberg_marquardt(
 ) -> LocalOptResult:
     """The iterations of :func:`refine` on a non-empty cloud (inputs already checked)."""
     lam = _prior_matrix(prm)
-    huber = float(prm.huber_m)
-    vis_on = bool(prm.use_visibility)
-    min_cos = float(prm.facing_min_cos)
-    tangential = float(prm.tangential_weight)
-    vdofs, vndofs = model.vertex_dofs, model.vertex_n_dofs
-    taus = [prm.cutoff_m(it) for it in range(prm.iterations)]
-
-    # start inside the limits; the prior pulls towards this clipped start
-    th0 = model.apply_update(th0, np.zeros(N_DOF))
-    theta = th0.copy()
-    verts, normals, jac = model.skin_jacobian(theta)
-    vis = _unoccluded(_facing(verts, normals, min_cos, vis_on), verts, occlusion)
-    dist, idx = _query(cloud_tree, verts, vis, taus[0])
-    e = np.zeros(N_DOF)
-    mu = float(prm.damping)
-    n_it = 0
-    n_acc = 0
-    data_term = _DataToModel.of(cloud, prm)
-    for it, tau in enumerate(taus):
-        d2m = data_term if it < prm.data_iterations else None
-        hmat, g, used = _normal_equations(
-            jac, verts, normals, cloud, idx, dist, vis, tau, huber, tangential, vdofs, vndofs
-        )
-        cost = _total_cost(dist, vis, tau, huber, e, lam)
-        if d2m is not None:
-            d2m_cost, d2m_used = d2m.add_to(hmat, g, jac, verts, normals, vis, model)
-            cost += d2m_cost
-            used += d2m_used
-        if used == 0:
-            break
-        delta = _damped_step(hmat, g, lam, e, mu)
-        n_it += 1
-        cand = model.apply_update(theta, delta)
-        c_verts, c_normals, c_jac = model.skin_jacobian(cand)
-        c_vis = _unoccluded(_facing(c_verts, c_normals, min_cos, vis_on), c_verts, occlusion)
-        # the candidate's cost uses the current mask; its own mask is needed if accepted
-        c_dist, c_idx = _query(cloud_tree, c_verts, vis | c_vis, tau)
-        c_e = model.difference(cand, th0)
-        c_cost = _total_cost(c_dist, vis, tau, huber, c_e, lam)
-        if d2m is not None:
-            c_cost += d2m.cost(c_verts, vis)
-        if c_cost < cost:
-            n_acc += 1
-            theta, verts, normals, jac, vis = cand, c_verts, c_normals, c_jac, c_vis
-            dist, idx, e = c_dist, c_idx, c_e
-            mu = max(mu * prm.damping_decrease, 1e-12)
-            if float(np.abs(delta).max()) < prm.step_tolerance:
-                break
-        else:
-            mu = min(mu * prm.damping_increase, 1e12)
-
-    tau_end = taus[-1]
+    grid = cloud_tree if isinstance(cloud_tree, CloudGrid) else CloudGrid(cloud)
+    settings = np.array(
+        [
+            prm.huber_m, prm.tangential_weight, float(prm.use_visibility), prm.facing_min_cos,
+            prm.damping, prm.damping_decrease, prm.damping_increase, prm.step_tolerance,
+            prm.data_iterations, prm.data_weight, prm.data_cutoff_m,
+        ],
+        dtype=np.float64,
+    )  # fmt: skip
+    taus = np.array([prm.cutoff_m(it) for it in range(prm.iterations)])
+    theta, dist, vis, e, n_it, n_acc = _lm_kernel(
+        th0, model.tables, model.vertex_dofs, model.vertex_n_dofs, cloud, grid.kernel_grid,
+        _occlusion_tuple(occlusion), _data_samples(cloud, prm), lam, taus, settings,
+    )  # fmt: skip
+    tau_end = float(taus[-1])
     used_mask = vis & (dist <= tau_end)
     k = int(np.count_nonzero(used_mask))
     return LocalOptResult(
         theta=theta,
         mean_distance_m=float(np.mean(dist[used_mask])) if k else float("nan"),
-        n_iterations=n_it,
-        n_accepted=n_acc,
+        n_iterations=int(n_it),
+        n_accepted=int(n_acc),
         n_correspondences=k,
-        distances_m=np.where(vis & (dist <= tau_end), dist, np.inf),
+        distances_m=np.where(used_mask, dist, np.inf),
         used=used_mask,
-        cost=float(_total_cost(dist, vis, tau_end, huber, e, lam)),
+        cost=float(_total_cost(dist, vis, tau_end, prm.huber_m, e, lam)),
         empty_cloud=False,
     )

@@ -37,6 +37,7 @@ __all__ = [
     "cloud_to_mesh",
     "data_samples",
     "data_to_mesh",
+    "hidden_behind",
     "hypothesis_score",
     "mesh_to_cloud",
     "nearest_vertex_distances",
@@ -94,7 +95,7 @@ class OcclusionMap:
         """Which points (n, 3), frame ``W`` (scaled as the cloud), lie behind the
         observed surface at their pixel by more than ``margin_m``: (n,) bool.  Points
         outside the image, behind the camera or over background are not hidden."""
-        return _hidden(
+        return hidden_behind(
             np.ascontiguousarray(points_w, dtype=np.float64),
             self.depth_z,
             self.fx,
@@ -108,7 +109,7 @@ class OcclusionMap:
 
 
 @numba.njit(cache=True)
-def _hidden(
+def hidden_behind(
     points_w: FloatArray,
     depth_z: FloatArray,
     fx: float,
@@ -119,7 +120,7 @@ def _hidden(
     scale: float,
     margin_m: float,
 ) -> NDArray[np.bool_]:
-    """The kernel of :meth:`OcclusionMap.hidden`."""
+    """The kernel of :meth:`OcclusionMap.hidden` (its fields as arguments)."""
     h, w = depth_z.shape
     n = points_w.shape[0]
     out = np.zeros(n, dtype=np.bool_)

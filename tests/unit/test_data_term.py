@@ -46,8 +46,10 @@ def test_data_pairs_equal_the_dense_formula(scene: Scene) -> None:
     assert 5 < int((vert >= 0).sum()) < points.shape[0]
     h = np.zeros((th.size, th.size))
     g = np.zeros(th.size)
+    cols = np.maximum(m.vertex_dofs, 0)[:, None, :]
+    compact = np.ascontiguousarray(np.take_along_axis(jac, cols, axis=2))
     localopt._add_data_pairs(
-        h, g, jac, v, n, points, vert, dist, cutoff, huber, alpha, weight,
+        h, g, compact, v, n, points, vert, dist, cutoff, huber, alpha, weight,
         m.vertex_dofs, m.vertex_n_dofs,
     )  # fmt: skip
     ok = vert >= 0

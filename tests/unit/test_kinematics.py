@@ -19,7 +19,12 @@ from posetrack.body.skeleton import (
 )
 from posetrack.body.skinning import skin
 from posetrack.body.vertex_sets import correspondence_vertices
-from posetrack.tracking.kinematics import SkinModel, rest_vertex_normals
+from posetrack.tracking.kinematics import (
+    SkinModel,
+    compact_jacobian_kernel,
+    pose_kernel,
+    rest_vertex_normals,
+)
 
 
 @pytest.fixture(scope="module")
@@ -105,6 +110,29 @@ def test_jacobian_structure_by_hand(body: tuple[Skeleton, BodyMesh, SkinModel]) 
     knee = group_slice("right_knee").start
     assert left_hand.any()
     assert np.all(jac[left_hand, :, knee] == 0.0)
+
+
+def test_compact_jacobian_holds_the_dense_columns_to_the_bit(
+    body: tuple[Skeleton, BodyMesh, SkinModel],
+) -> None:
+    """pose_kernel + compact_jacobian_kernel (the local optimisation's) give the
+    vertices, normals and Jacobian of skin_jacobian, column a of vertex i being DOF
+    vertex_dofs[i, a], and every other DOF's column of the vertex is zero."""
+    _, _, model = body
+    for th in _random_theta(np.random.default_rng(7), 6):
+        v, n, jac = model.skin_jacobian(th)
+        cv, cn, frames = pose_kernel(th, model.tables)
+        compact = compact_jacobian_kernel(frames, model.tables)
+        np.testing.assert_array_equal(cv, v)
+        np.testing.assert_array_equal(cn, n)
+        assert compact.shape == (v.shape[0], 3, model.vertex_dofs.shape[1])
+        for i in range(v.shape[0]):
+            m = model.vertex_n_dofs[i]
+            cols = model.vertex_dofs[i, :m]
+            np.testing.assert_array_equal(compact[i, :, :m], jac[i][:, cols])
+            rest = np.setdiff1d(np.arange(N_DOF), cols)
+            assert np.all(jac[i][:, rest] == 0.0)
+        assert np.abs(jac).max() > 0.5  # not a trivially zero comparison
 
 
 def test_apply_update_equals_reference(body: tuple[Skeleton, BodyMesh, SkinModel]) -> None:

@@ -270,6 +270,12 @@ def test_robust_cost_by_hand() -> None:
     assert localopt._robust_cost(d, mask, 0.1, 0.02) == pytest.approx(expected, rel=1e-12)
 
 
+def _compact(jac: np.ndarray, m: SkinModel) -> np.ndarray:
+    """The dense Jacobian (n, 3, D) in the compact columns of ``m.vertex_dofs``."""
+    cols = np.maximum(m.vertex_dofs, 0)[:, None, :]
+    return np.ascontiguousarray(np.take_along_axis(jac, cols, axis=2))
+
+
 def test_normal_equations_equal_dense_formula(scene: Scene) -> None:
     m = scene.model
     th = _perturbed(scene.theta_true)
@@ -278,7 +284,7 @@ def test_normal_equations_equal_dense_formula(scene: Scene) -> None:
     mask = np.arange(v.shape[0]) % 3 != 0
     tau, huber, alpha = 0.1, 0.02, 0.3
     h, g, used = localopt._normal_equations(
-        jac,
+        _compact(jac, m),
         v,
         n,
         scene.cloud,
@@ -290,6 +296,7 @@ def test_normal_equations_equal_dense_formula(scene: Scene) -> None:
         alpha,
         m.vertex_dofs,
         m.vertex_n_dofs,
+        N_DOF,
     )
     keep = mask & (dist <= tau)
     w = np.where(dist <= huber, 1.0, huber / dist) * keep
