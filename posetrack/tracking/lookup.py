@@ -8,9 +8,20 @@ candidate labelling (eq. 1).  When the extrema *jump* (no permutation passes, or
 extremum lies farther than ``jump_m`` from every extremum of the previous frame) the
 permutations that give the two lowest extrema to the feet (both orders) and the other
 three to the hands and the head (all orders) are added; in the first frame they are the
-only ones.  For every σ the kd-tree returns the K nearest database poses, and the best
+only ones.  For every σ the K nearest database poses are found (:func:`k_nearest`), and the best
 candidate minimises ``λ·δ + (1 − λ)·d_P(candidate, previous)`` (eq. 3, λ = 0.5), where
 δ is the mean end-effector distance of eq. 2 (the 15-D distance divided by 5).
+
+Nearest neighbours
+------------------
+:func:`k_nearest` compares every query with every database pose in a compiled loop over
+the transposed features (the loop runs along the poses, four dimensions at a time) and
+keeps the K nearest by a partial sort.  In 15 dimensions with K = 256 of a few thousand
+poses a kd-tree visits most of its leaves anyway: for the 12 permutations of a frame
+whose extrema jumped this is 5× faster than ``scipy.spatial.cKDTree.query`` (0.34
+against 1.7 ms), and it gives the same distances to the bit (the squared distance
+summed as cKDTree sums it: four running sums over the dimensions in blocks of four,
+added, then the remaining dimensions) and the same neighbours in the same order.
 
 Normalised frame
 ----------------
@@ -30,10 +41,10 @@ from __future__ import annotations
 import itertools
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
 from posetrack.body.mesh import BodyMesh, build_mesh
 from posetrack.body.rotations import roty
@@ -93,7 +104,8 @@ class LookupParams:
         continuity term holds back the pose that the features ask for; λ = 0.7 with
         K = 256 was worse overall (62.0 mm), and so was a denser database instead
         (threshold 10 mm at K = 16: 69.5 mm).  The cost is small: the τ-gated
-        permutations are few, and the kd-tree query and eq. 3 are vectorised.
+        permutations are few, and the neighbour search (:func:`k_nearest`) and eq. 3 are
+        vectorised.
     lam : float
         Eq. 3 weight λ of the feature distance against the pose distance (0.5).
     jump_m : float
@@ -189,14 +201,14 @@ class LookupIndex:
         Centroid of each pose's camera-facing surface, normalised frame.
     features_rel_m : (S, 15) float64
         Features relative to that centroid.
-    tree : cKDTree
-        kd-tree on ``features_rel_m``.
+    features_t : (15, S) float64
+        ``features_rel_m`` transposed (C-contiguous), as :func:`k_nearest` takes them.
     """
 
     db: PoseDatabase
     centroid_m: FloatArray
     features_rel_m: FloatArray
-    tree: cKDTree
+    features_t: FloatArray
     _pose_distances: dict[tuple[bytes, bytes], FloatArray] = field(
         default_factory=dict, init=False, repr=False
     )
@@ -237,7 +249,8 @@ class LookupIndex:
 
     @classmethod
     def build(cls, db: PoseDatabase, mesh: BodyMesh, *, chunk: int = 256) -> LookupIndex:
-        """Compute the surface centroids (skinning every pose once) and the kd-tree."""
+        """Compute the surface centroids (skinning every pose once) and the features
+        relative to them."""
         skel = db.skeleton
         normals = rest_vertex_normals(mesh)
         area = _vertex_areas(mesh)
@@ -257,7 +270,7 @@ class LookupIndex:
             tot = np.maximum(w.sum(axis=1), 1e-12)
             cents[s:e] = (verts * w[..., None]).sum(axis=1) / tot[:, None]
         rel = db.features_m - np.tile(cents, 5)
-        return cls(db, cents, rel, cKDTree(rel))
+        return cls(db, cents, rel, np.ascontiguousarray(rel.T))
 
 
 def _vertex_areas(mesh: BodyMesh) -> FloatArray:
@@ -490,9 +503,7 @@ def lookup_candidates(
     rel = (e - c) @ r_inv.T  # (5, 3): relative to the centroid, heading removed
     queries = rel[perms].reshape(perms.shape[0], 15)
     k = min(params.k_nearest, index.db.size)
-    dist, idx = index.tree.query(queries, k=k)
-    dist = np.asarray(dist, dtype=np.float64).reshape(perms.shape[0], k)
-    idx = np.asarray(idx, dtype=np.int64).reshape(perms.shape[0], k)
+    dist, idx = k_nearest(index.features_t, queries, k)
     delta = dist / 5.0
     score = delta
     if not first or params.first_frame_prior:
@@ -513,6 +524,88 @@ def lookup_candidates(
                 augmented=augmented,
             )
         )
+    return out
+
+
+def k_nearest(features_t: FloatArray, queries: FloatArray, k: int) -> tuple[FloatArray, IntArray]:
+    """The ``k`` nearest of S points to each query, nearest first (module docstring,
+    "Nearest neighbours").
+
+    Parameters
+    ----------
+    features_t : (D, S) float64
+        The points, transposed, C-contiguous.
+    queries : (P, D) float
+    k : int
+        In [1, S].
+
+    Returns
+    -------
+    dist : (P, k) float64
+        Euclidean distances, ascending (ties: the lower index first).
+    idx : (P, k) int64
+        The points' indices.
+    """
+    q = np.ascontiguousarray(queries, dtype=np.float64)
+    d, n = features_t.shape
+    if q.ndim != 2 or q.shape[1] != d:
+        raise ValueError(f"queries must have shape (P, {d}), got {q.shape}")
+    if not 1 <= k <= n:
+        raise ValueError(f"k must be in [1, {n}], got {k}")
+    d2 = _squared_distances(q, features_t)
+    if k < n:
+        part = np.argpartition(d2, k - 1, axis=1)[:, :k]
+        part.sort(axis=1)  # index order, so that the stable sort breaks ties by index
+    else:
+        part = np.tile(np.arange(n), (q.shape[0], 1))
+    near = np.take_along_axis(d2, part, axis=1)
+    order = np.argsort(near, axis=1, kind="stable")
+    idx = np.take_along_axis(part, order, axis=1).astype(np.int64, copy=False)
+    dist: FloatArray = np.sqrt(np.take_along_axis(near, order, axis=1))
+    return dist, idx
+
+
+@numba.njit(cache=True)
+def _squared_distances(q: FloatArray, xt: FloatArray) -> FloatArray:
+    """Squared Euclidean distances (P, S) of queries (P, D) to points given transposed
+    (D, S), summed as ``scipy.spatial.cKDTree`` sums them: four running sums over the
+    dimensions in blocks of four, added, then the remaining dimensions one by one."""
+    n_q = q.shape[0]
+    dim, n = xt.shape
+    out = np.empty((n_q, n))
+    a0 = np.empty(n)
+    a1 = np.empty(n)
+    a2 = np.empty(n)
+    a3 = np.empty(n)
+    for p in range(n_q):
+        a0[:] = 0.0
+        a1[:] = 0.0
+        a2[:] = 0.0
+        a3[:] = 0.0
+        i = 0
+        while i + 4 <= dim:
+            q0, q1, q2, q3 = q[p, i], q[p, i + 1], q[p, i + 2], q[p, i + 3]
+            x0, x1, x2, x3 = xt[i], xt[i + 1], xt[i + 2], xt[i + 3]
+            for s in range(n):
+                e0 = q0 - x0[s]
+                e1 = q1 - x1[s]
+                e2 = q2 - x2[s]
+                e3 = q3 - x3[s]
+                a0[s] += e0 * e0
+                a1[s] += e1 * e1
+                a2[s] += e2 * e2
+                a3[s] += e3 * e3
+            i += 4
+        row = out[p]
+        for s in range(n):
+            row[s] = a0[s] + a1[s] + a2[s] + a3[s]
+        while i < dim:
+            qi = q[p, i]
+            xi = xt[i]
+            for s in range(n):
+                e = qi - xi[s]
+                row[s] += e * e
+            i += 1
     return out
 
 

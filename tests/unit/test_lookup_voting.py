@@ -12,6 +12,7 @@ from posetrack.body.skeleton import N_DOF
 from posetrack.tracking.lookup import (
     LookupParams,
     feet_lowest_permutations,
+    k_nearest,
     neutral_pose,
     pose_in_world,
     tau_permutations,
@@ -140,7 +141,7 @@ def test_pose_distances_of_every_database_pose_and_their_cache() -> None:
         mirror=False,
         mirrored=np.zeros(s, dtype=bool),
     )
-    index = LookupIndex(db, np.zeros((s, 3)), np.zeros((s, 15)), cKDTree(np.zeros((s, 15))))
+    index = LookupIndex(db, np.zeros((s, 3)), np.zeros((s, 15)), np.zeros((15, s)))
     # a reference placed anywhere and turned: d_P is taken in the normalised frame
     ref = theta[3].copy()
     ref[0:4] = [1.0, 0.5, -2.0, 2.0]
@@ -157,3 +158,30 @@ def test_pose_distances_of_every_database_pose_and_their_cache() -> None:
         index.pose_distances(theta[k], skel)
     assert index.pose_distances(ref, skel) is not got
     np.testing.assert_array_equal(index.pose_distances(ref, skel), got)
+
+
+@pytest.mark.parametrize(("dim", "k"), [(15, 256), (15, 1), (6, 40), (3, 500)])
+def test_k_nearest_equals_the_kd_tree_to_the_bit(dim: int, k: int) -> None:
+    """The lookup's neighbours: cKDTree's distances (bit for bit) and indices, nearest first."""
+    rng = np.random.default_rng(dim + k)
+    pts = rng.normal(scale=0.3, size=(500, dim))
+    queries = rng.normal(scale=0.3, size=(7, dim))
+    dist, idx = k_nearest(np.ascontiguousarray(pts.T), queries, k)
+    ref_d, ref_i = cKDTree(pts).query(queries, k=k)
+    assert dist.shape == idx.shape == (7, k)
+    np.testing.assert_array_equal(dist, np.asarray(ref_d).reshape(7, k))
+    np.testing.assert_array_equal(idx, np.asarray(ref_i).reshape(7, k))
+    # and they are the nearest, by brute force in numpy
+    d_all = np.linalg.norm(queries[:, None] - pts[None], axis=-1)
+    np.testing.assert_allclose(dist, np.sort(d_all, axis=1)[:, :k], rtol=1e-12)
+
+
+def test_k_nearest_breaks_ties_by_index_and_checks_its_input() -> None:
+    pts = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, 0.0], [0.0, -1.0]])
+    dist, idx = k_nearest(np.ascontiguousarray(pts.T), np.zeros((1, 2)), 5)
+    assert idx.tolist() == [[3, 0, 1, 2, 4]]
+    np.testing.assert_array_equal(dist, [[0.0, 1.0, 1.0, 1.0, 1.0]])
+    with pytest.raises(ValueError, match="k must be"):
+        k_nearest(np.ascontiguousarray(pts.T), np.zeros((1, 2)), 6)
+    with pytest.raises(ValueError, match="queries must have shape"):
+        k_nearest(np.ascontiguousarray(pts.T), np.zeros((1, 3)), 2)
