@@ -26,7 +26,18 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["DEFAULT_CELL_M", "CloudGrid", "grid_bins", "nearest_in_grid", "nearest_point"]
+#: A grid as compiled kernels take it (:attr:`CloudGrid.kernel_grid`): ``(points, lo,
+#: cell_m, dims, start, order)``.
+GridArgs = tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray]
+
+__all__ = [
+    "DEFAULT_CELL_M",
+    "CloudGrid",
+    "GridArgs",
+    "grid_bins",
+    "nearest_in_grid",
+    "nearest_point",
+]
 
 #: Edge of a grid cell, metres: about the spacing of the cloud's points at 2-5 m, so
 #: that the nearest point of a vertex on the surface lies in the first ring or two.
@@ -74,7 +85,7 @@ class CloudGrid:
         self._start, self._order = grid_bins(pts, self._lo, h, self._dims)
 
     @property
-    def kernel_grid(self) -> tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray]:
+    def kernel_grid(self) -> GridArgs:
         """The grid as compiled code takes it: ``(points, lo, cell_m, dims, start,
         order)`` (:func:`nearest_point`)."""
         return (self.points, self._lo, self.cell_m, self._dims, self._start, self._order)

@@ -95,6 +95,7 @@ __all__ = [
     "pose_kernel",
     "rest_vertex_normals",
     "skin_jacobian_kernel",
+    "skin_kernel",
 ]
 
 #: Codes of :attr:`SkinModel.dof_kind`.
@@ -308,9 +309,7 @@ class SkinModel:
             Vertex positions, metres, in the frame of the root translation, in the order
             of ``vertex_ids``.
         """
-        j, r, _, _ = self._fk(_theta1(theta))
-        t = _bone_transforms(j, r, self.parents, self.rest_pivots_m)
-        out: FloatArray = _skin_kernel(r, t, self.rest_vertices_m, self.bone_ids, self.bone_weights)
+        out: FloatArray = skin_kernel(_theta1(theta), self.tables)
         return out
 
     def skin_jacobian(
@@ -909,6 +908,18 @@ def difference_kernel(
 ) -> FloatArray:
     """:meth:`SkinModel.difference` as a kernel on :attr:`SkinModel.tables`."""
     return _difference_kernel(theta, theta_ref, tables[3], tables[4])
+
+
+@numba.njit(cache=True)
+def skin_kernel(theta: FloatArray, tables: KinematicTables) -> FloatArray:
+    """:meth:`SkinModel.skin` as a kernel on :attr:`SkinModel.tables`: vertices (n, 3)."""
+    (offsets, parents, joint_group, group_kind, group_start, group_size, group_axes,
+     rest_pivots, rest, _, bone_ids, bone_weights) = tables[:12]  # fmt: skip
+    j, r, _, _ = _kinematics_kernel(
+        theta, offsets, parents, joint_group, group_kind, group_start, group_size, group_axes
+    )
+    t = _bone_transforms(j, r, parents, rest_pivots)
+    return _skin_kernel(r, t, rest, bone_ids, bone_weights)
 
 
 @numba.njit(cache=True)

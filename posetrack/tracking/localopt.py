@@ -111,7 +111,7 @@ from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_slice
 from posetrack.errors import ConfigError
-from posetrack.tracking.cloudgrid import CloudGrid, nearest_point
+from posetrack.tracking.cloudgrid import CloudGrid, GridArgs, nearest_point
 from posetrack.tracking.kinematics import (
     KinematicTables,
     SkinModel,
@@ -120,7 +120,13 @@ from posetrack.tracking.kinematics import (
     difference_kernel,
     pose_kernel,
 )
-from posetrack.tracking.voting import OcclusionMap, hidden_behind, nearest_vertices
+from posetrack.tracking.voting import (
+    OcclusionArgs,
+    OcclusionMap,
+    hidden_behind,
+    nearest_vertices,
+    occlusion_args,
+)
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -659,12 +665,13 @@ def _used_vertices(
     normals: FloatArray,
     min_cos: float,
     vis_on: bool,
-    occ: tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float],
+    occ: OcclusionArgs,
 ) -> NDArray[np.bool_]:
     """The facing vertices (:func:`_facing`) less those the observed surface hides,
     unless those are more than :data:`MAX_HIDDEN_SHARE` of the facing ones; ``occ`` is
     ``(enabled, depth_z, fx, fy, cx, cy, centroid_w, scale, margin_m)`` of an
-    :class:`~posetrack.tracking.voting.OcclusionMap` (:func:`_occlusion_tuple`)."""
+    :class:`~posetrack.tracking.voting.OcclusionMap`
+    (:func:`~posetrack.tracking.voting.occlusion_args`)."""
     facing = _facing(verts, normals, min_cos, vis_on)
     enabled, depth_z, fx, fy, cx, cy, centroid, scale, margin = occ
     if not enabled:
@@ -690,7 +697,7 @@ def _used_vertices(
 def _nearest_cloud(
     verts: FloatArray,
     which: NDArray[np.bool_],
-    grid: tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray],
+    grid: GridArgs,
     tau: float,
 ) -> tuple[FloatArray, IntArray]:
     """Nearest cloud point (grid of :class:`~posetrack.tracking.cloudgrid.CloudGrid`:
@@ -733,8 +740,8 @@ def _lm_kernel(
     vertex_dofs: IntArray,
     vertex_n_dofs: IntArray,
     cloud: FloatArray,
-    grid: tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray],
-    occ: tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float],
+    grid: GridArgs,
+    occ: OcclusionArgs,
     samples: FloatArray,
     lam: FloatArray,
     taus: FloatArray,
@@ -810,24 +817,6 @@ def _lm_kernel(
         else:
             mu = min(mu * mu_up, 1e12)
     return theta, dist, vis, e, n_it, n_acc
-
-
-_NO_DEPTH = np.full((1, 1), np.inf)
-_NO_CENTROID = np.zeros(3)
-
-
-def _occlusion_tuple(
-    occlusion: OcclusionMap | None,
-) -> tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float]:
-    """The occlusion map as :func:`_used_vertices` takes it (disabled for None)."""
-    if occlusion is None:
-        return (False, _NO_DEPTH, 1.0, 1.0, 0.0, 0.0, _NO_CENTROID, 1.0, 0.0)
-    o = occlusion
-    return (
-        True, np.ascontiguousarray(o.depth_z, dtype=np.float64), float(o.fx), float(o.fy),
-        float(o.cx), float(o.cy), np.ascontiguousarray(o.centroid_w, dtype=np.float64),
-        float(o.scale), float(o.margin_m),
-    )  # fmt: skip
 
 
 def _data_samples(cloud: FloatArray, prm: LocalOptParams) -> FloatArray:
@@ -956,7 +945,7 @@ def _levenberg_marquardt(
     taus = np.array([prm.cutoff_m(it) for it in range(prm.iterations)])
     theta, dist, vis, e, n_it, n_acc = _lm_kernel(
         th0, model.tables, model.vertex_dofs, model.vertex_n_dofs, cloud, grid.kernel_grid,
-        _occlusion_tuple(occlusion), _data_samples(cloud, prm), lam, taus, settings,
+        occlusion_args(occlusion), _data_samples(cloud, prm), lam, taus, settings,
     )  # fmt: skip
     tau_end = float(taus[-1])
     used_mask = vis & (dist <= tau_end)

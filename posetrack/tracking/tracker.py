@@ -69,7 +69,7 @@ from posetrack.tracking.lookup import (
 from posetrack.tracking.prepare import PrepParams, prepare
 from posetrack.tracking.repair import leg_exchanges, limb_table, swings, unexplained_targets
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
-from posetrack.tracking.voting import OcclusionMap, data_samples, hypothesis_score
+from posetrack.tracking.voting import OcclusionMap, data_samples, hypothesis_terms
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -540,6 +540,7 @@ class Tracker:
         self.prev_tracked = False
         self.score_level: float | None = None
         self._iterations = 0
+        self._frame_terms: dict[bytes, tuple[float, float]] = {}  # _terms of this frame
         limbs = limb_table(self.corr_model)
         self.limbs = limbs if params.loop.repair_legs else limbs[:2]
 
@@ -611,6 +612,7 @@ class Tracker:
         """
         clock = _StageClock()
         self._iterations = 0
+        self._frame_terms.clear()
         obs = self._observe(depth_m, background_m, camera, clock)
         if isinstance(obs, int):  # too few points or extrema: obs is the point count
             return self._untracked(clock.ms, obs)
@@ -764,19 +766,11 @@ class Tracker:
     ) -> float:
         """Eq. 4 + eq. 5 of a pose, plus the data term (``vote_data_weight``; not with
         ``data=False``) and the temporal term when asked."""
-        verts = self.all_model.skin(theta)
+        fit, unexplained = self._terms(theta, scene)
         loop = self.params.loop
-        occ = scene.occlusion if loop.vote_occlusion else None
-        sc = hypothesis_score(
-            verts[self.corr_ids],
-            verts,
-            scene.extrema_w,
-            scene.tree,
-            occ,
-            samples_w=scene.samples_w if data else None,
-            data_weight=loop.vote_data_weight,
-            data_cutoff_m=loop.vote_data_cutoff_m,
-        )
+        sc = fit
+        if data and scene.samples_w is not None and loop.vote_data_weight > 0.0:
+            sc += loop.vote_data_weight * unexplained
         w = self.params.loop.temporal_weight
         if temporal and w > 0.0 and self.prev_joints is not None:
             pred = self.prev_joints
@@ -785,6 +779,28 @@ class Tracker:
             joints, _ = self.corr_model.kinematics(theta)
             sc += w * float(np.linalg.norm(joints - pred, axis=1).mean())
         return sc
+
+    def _terms(self, theta: FloatArray, scene: _Scene) -> tuple[float, float]:
+        """Eq. 4 + eq. 5 of a pose and its data term (NaN when off), kept for the frame:
+        a frame asks about the same pose more than once (its vote, the threshold score,
+        the database hypothesis' two lookups)."""
+        key = theta.tobytes()
+        got = self._frame_terms.get(key)
+        if got is None:
+            verts = self.all_model.skin(theta)
+            loop = self.params.loop
+            with_data = scene.samples_w is not None and loop.vote_data_weight > 0.0
+            got = hypothesis_terms(
+                verts[self.corr_ids],
+                verts,
+                scene.extrema_w,
+                scene.tree,
+                scene.occlusion if loop.vote_occlusion else None,
+                samples_w=scene.samples_w if with_data else None,
+                data_cutoff_m=loop.vote_data_cutoff_m,
+            )
+            self._frame_terms[key] = got
+        return got
 
     def _db_hypothesis(
         self, scene: _Scene, heading: float, clock: _StageClock

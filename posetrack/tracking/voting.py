@@ -14,6 +14,12 @@ in the mean), since the camera cannot see them (the tracker's ``vote_occlusion``
 cloud points lie from the posed mesh (capped), which charges a pose for the data it leaves
 unexplained, such as an arm's points when the model's arm hangs at the side (the tracker's
 ``vote_data_weight``).
+
+The tracker scores a pose with :func:`hypothesis_terms`: eq. 4, eq. 5 and the data term
+in one compiled pass over the frame's :class:`~posetrack.tracking.cloudgrid.CloudGrid`,
+equal to the bit to the sum of the functions above (numpy's pairwise summation is
+reproduced for the means), 1.15× cheaper than calling them one by one (most of a
+score is the data term's search).
 """
 
 from __future__ import annotations
@@ -26,12 +32,23 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 
-from posetrack.tracking.cloudgrid import CloudGrid, grid_bins, nearest_in_grid
+from posetrack.tracking.cloudgrid import (
+    CloudGrid,
+    GridArgs,
+    grid_bins,
+    nearest_in_grid,
+    nearest_point,
+)
 from posetrack.tracking.prepare import PreparedFrame
 
 FloatArray = NDArray[np.float64]
 
+#: An :class:`OcclusionMap` as compiled kernels take it: ``(enabled, depth_z, fx, fy,
+#: cx, cy, centroid_w, scale, margin_m)`` (:func:`occlusion_args`).
+OcclusionArgs = tuple[bool, FloatArray, float, float, float, float, FloatArray, float, float]
+
 __all__ = [
+    "OcclusionArgs",
     "OcclusionMap",
     "VoteResult",
     "cloud_to_mesh",
@@ -39,9 +56,11 @@ __all__ = [
     "data_to_mesh",
     "hidden_behind",
     "hypothesis_score",
+    "hypothesis_terms",
     "mesh_to_cloud",
     "nearest_vertex_distances",
     "nearest_vertices",
+    "occlusion_args",
     "vote",
 ]
 
@@ -137,6 +156,31 @@ def hidden_behind(
             continue
         out[i] = depth_z[int(v), int(u)] < z - margin_m
     return out
+
+
+_NO_OCCLUSION: OcclusionArgs = (
+    False,
+    np.full((1, 1), np.inf),
+    1.0,
+    1.0,
+    0.0,
+    0.0,
+    np.zeros(3),
+    1.0,
+    0.0,
+)
+
+
+def occlusion_args(occlusion: OcclusionMap | None) -> OcclusionArgs:
+    """The map as compiled kernels take it (``enabled`` False for None)."""
+    if occlusion is None:
+        return _NO_OCCLUSION
+    o = occlusion
+    return (
+        True, np.ascontiguousarray(o.depth_z, dtype=np.float64), float(o.fx), float(o.fy),
+        float(o.cx), float(o.cy), np.ascontiguousarray(o.centroid_w, dtype=np.float64),
+        float(o.scale), float(o.margin_m),
+    )  # fmt: skip
 
 
 def mesh_to_cloud(
@@ -276,6 +320,36 @@ def data_to_mesh(
     )
 
 
+def hypothesis_terms(
+    corr_w: NDArray[np.floating],
+    vertices_w: NDArray[np.floating],
+    extrema_w: NDArray[np.floating],
+    cloud_tree: cKDTree | CloudGrid,
+    occlusion: OcclusionMap | None = None,
+    *,
+    samples_w: NDArray[np.floating] | None = None,
+    data_cutoff_m: float = 0.1,
+) -> tuple[float, float]:
+    """Eq. 4 + eq. 5 of one posed model, and the :func:`data_to_mesh` of the samples
+    (NaN without samples), metres: one compiled pass (:func:`_terms_kernel`) with the
+    values of :func:`mesh_to_cloud`, :func:`cloud_to_mesh` and :func:`data_to_mesh` to
+    the bit (the means summed pairwise, as numpy sums).  Parameters as
+    :func:`hypothesis_score`; a kd-tree is answered through a grid over its points."""
+    grid = cloud_tree if isinstance(cloud_tree, CloudGrid) else CloudGrid(cloud_tree.data)
+    with_data = samples_w is not None
+    fit, data = _terms_kernel(
+        np.ascontiguousarray(corr_w, dtype=np.float64),
+        np.ascontiguousarray(vertices_w, dtype=np.float64),
+        np.ascontiguousarray(extrema_w, dtype=np.float64),
+        grid.kernel_grid,
+        occlusion_args(occlusion),
+        np.ascontiguousarray(samples_w if with_data else np.zeros((0, 3)), dtype=np.float64),
+        float(data_cutoff_m),
+        with_data,
+    )
+    return float(fit), float(data)
+
+
 def hypothesis_score(
     corr_w: NDArray[np.floating],
     vertices_w: NDArray[np.floating],
@@ -308,10 +382,125 @@ def hypothesis_score(
     data_weight : float
     data_cutoff_m : float
     """
-    score = mesh_to_cloud(corr_w, cloud_tree, occlusion) + cloud_to_mesh(extrema_w, vertices_w)
-    if samples_w is not None and data_weight > 0.0:
-        score += data_weight * data_to_mesh(samples_w, vertices_w, data_cutoff_m)
+    use_data = samples_w is not None and data_weight > 0.0
+    score, data = hypothesis_terms(
+        corr_w, vertices_w, extrema_w, cloud_tree, occlusion,
+        samples_w=samples_w if use_data else None, data_cutoff_m=data_cutoff_m,
+    )  # fmt: skip
+    if use_data:
+        score += data_weight * data
     return score
+
+
+@numba.njit(cache=True)
+def _block_sum(a: FloatArray, lo: int, n: int) -> float:
+    """``a[lo:lo + n].sum()`` for ``n <= 128`` as numpy sums it: sequentially below
+    eight, else with eight running sums."""
+    res: float
+    if n < 8:
+        res = 0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += a[lo + i]
+        r1 += a[lo + i + 1]
+        r2 += a[lo + i + 2]
+        r3 += a[lo + i + 3]
+        r4 += a[lo + i + 4]
+        r5 += a[lo + i + 5]
+        r6 += a[lo + i + 6]
+        r7 += a[lo + i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
+@numba.njit(cache=True)
+def _pairwise_sum(a: FloatArray, lo: int, n: int) -> float:
+    """``a[lo:lo + n].sum()`` as numpy sums a contiguous float64 array, so that means
+    agree to the bit: blocks of at most 128 (:func:`_block_sum`); a longer run is
+    split in two, the first part a multiple of eight, and the two sums added.  The
+    recursion runs on an explicit stack (a recursive kernel loaded from numba's cache
+    crashed)."""
+    if n <= 128:
+        return _block_sum(a, lo, n)
+    s_lo = np.empty(64, dtype=np.int64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_stage = np.empty(64, dtype=np.int64)  # 0: fresh, 1: first half asked, 2: second
+    s_first = np.empty(64)
+    sp = 0
+    s_lo[0], s_n[0], s_stage[0] = lo, n, 0
+    ret = 0.0
+    while sp >= 0:
+        c_lo, c_n = s_lo[sp], s_n[sp]
+        if c_n <= 128:
+            ret = _block_sum(a, c_lo, c_n)
+            sp -= 1
+            continue
+        half = c_n // 2
+        half -= half % 8
+        stage = s_stage[sp]
+        if stage == 0:
+            s_stage[sp] = 1
+            sp += 1
+            s_lo[sp], s_n[sp], s_stage[sp] = c_lo, half, 0
+        elif stage == 1:
+            s_first[sp] = ret
+            s_stage[sp] = 2
+            sp += 1
+            s_lo[sp], s_n[sp], s_stage[sp] = c_lo + half, c_n - half, 0
+        else:
+            ret = s_first[sp] + ret
+            sp -= 1
+    return ret
+
+
+@numba.njit(cache=True)
+def _terms_kernel(
+    corr: FloatArray,
+    verts: FloatArray,
+    extrema: FloatArray,
+    grid: GridArgs,
+    occ: OcclusionArgs,
+    samples: FloatArray,
+    cutoff: float,
+    with_data: bool,
+) -> tuple[float, float]:
+    """The kernel of :func:`hypothesis_terms`: (eq. 4 + eq. 5, data term or NaN)."""
+    pts, lo, h, dims, start, order = grid
+    n = corr.shape[0]
+    d = np.zeros(n)
+    enabled, depth_z, fx, fy, cx, cy, centroid, scale, margin = occ
+    if enabled:
+        hidden = hidden_behind(corr, depth_z, fx, fy, cx, cy, centroid, scale, margin)
+    else:
+        hidden = np.zeros(n, dtype=np.bool_)
+    if pts.shape[0] == 0:
+        d[:] = np.inf
+    else:
+        for i in range(n):
+            if not hidden[i]:  # a hidden vertex counts as explained: 0
+                best, _ = nearest_point(
+                    corr[i, 0], corr[i, 1], corr[i, 2], pts, lo, h, dims, start, order, np.inf
+                )
+                d[i] = math.sqrt(best)
+    fit = _pairwise_sum(d, 0, n) / n if n else math.nan
+    k = extrema.shape[0]
+    if k:
+        every = np.ones(verts.shape[0], dtype=np.bool_)
+        e_dist, _ = nearest_vertices(extrema, verts, every, np.inf)
+        fit += _pairwise_sum(e_dist, 0, k) / k
+    data = math.nan
+    if with_data:
+        data = _capped_nearest_mean(samples, verts, cutoff)
+    return fit, data
 
 
 @dataclass(frozen=True)

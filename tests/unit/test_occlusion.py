@@ -12,9 +12,18 @@ from test_localopt import Scene
 
 from posetrack.body.skeleton import JOINT_NAMES, forward_kinematics
 from posetrack.errors import ConfigError
+from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.localopt import refine
 from posetrack.tracking.tracker import TrackerLoopParams
-from posetrack.tracking.voting import OcclusionMap, hypothesis_score, mesh_to_cloud
+from posetrack.tracking.voting import (
+    OcclusionMap,
+    cloud_to_mesh,
+    data_samples,
+    data_to_mesh,
+    hypothesis_score,
+    hypothesis_terms,
+    mesh_to_cloud,
+)
 
 scene = test_localopt.scene  # the fixture: a body and the cloud of its front surface
 
@@ -142,3 +151,36 @@ def test_refine_pulls_back_a_pose_that_slipped_behind_the_data(scene: Scene) -> 
     res = refine(start, cKDTree(cloud), cloud, model, occlusion=occ)
     assert abs(res.theta[2] - th[2]) < 0.01
     assert res.n_correspondences > 0.3 * model.n_vertices
+
+
+def test_the_compiled_terms_equal_eqs_4_and_5_and_the_data_term_to_the_bit(scene: Scene) -> None:
+    """hypothesis_terms (one compiled pass, the tracker's) against the numpy-level
+    functions, with and without the occlusion map, on a kd-tree and on a grid: the same
+    floats, since the means are summed as numpy sums them."""
+    rng = np.random.default_rng(3)
+    cloud = scene.cloud
+    occ = _seen_by(cloud)
+    samples = data_samples(cloud, 256)
+    extrema = cloud[rng.choice(cloud.shape[0], 20, replace=False)]
+    for k in range(4):
+        th = scene.theta_true + rng.normal(scale=0.05 * k, size=scene.theta_true.shape)
+        verts = scene.full.skin(th)
+        corr = verts[scene.model.vertex_ids]
+        for tree in (cKDTree(cloud), CloudGrid(cloud)):
+            for o in (None, occ):
+                eq4 = mesh_to_cloud(corr, tree, o)
+                fit, data = hypothesis_terms(
+                    corr, verts, extrema, tree, o, samples_w=samples, data_cutoff_m=0.1
+                )
+                assert fit == eq4 + cloud_to_mesh(extrema, verts)
+                assert data == data_to_mesh(samples, verts, 0.1)
+                assert (
+                    hypothesis_score(
+                        corr, verts, extrema, tree, o, samples_w=samples, data_weight=3.0
+                    )
+                    == fit + 3.0 * data
+                )
+                no_data = hypothesis_terms(corr, verts, extrema, tree, o)
+                assert no_data[0] == fit and math.isnan(no_data[1])
+        # the map matters here: some vertices are hidden, so eq. 4 differs
+        assert mesh_to_cloud(corr, cKDTree(cloud), occ) < mesh_to_cloud(corr, cKDTree(cloud))

@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -16,6 +20,7 @@ from posetrack.io.sequence import Sequence
 from posetrack.tracking.repair import swing_limb
 from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, _StageClock
 from posetrack.tracking.voting import (
+    _pairwise_sum,
     data_samples,
     data_to_mesh,
     hypothesis_score,
@@ -192,3 +197,48 @@ def test_nearest_vertex_distances_is_exact() -> None:
     np.testing.assert_array_equal(nearest_vertex_distances(pts, verts), d)
     assert nearest_vertex_distances(np.zeros((0, 3)), verts).shape == (0,)
     assert np.all(np.isinf(nearest_vertex_distances(pts[:2], np.zeros((0, 3)))))
+
+
+@settings(max_examples=80, deadline=None)
+@given(n=st.integers(0, 2000), lo=st.integers(0, 9), seed=st.integers(0, 2**31 - 1))
+def test_the_compiled_sum_is_numpys_to_the_bit(n: int, lo: int, seed: int) -> None:
+    """The means of the compiled score are numpy's: the same pairwise summation order
+    (blocks of 128, eight running sums, splits at multiples of eight)."""
+    rng = np.random.default_rng(seed)
+    a = rng.exponential(size=n + lo) * 10.0 ** rng.uniform(-4, 4, size=n + lo)
+    assert _pairwise_sum(a, lo, n) == np.add.reduce(a[lo:])
+    # a plain running sum differs from it somewhere in such data (the test can fail)
+    if n > 1000:
+        assert any(
+            _pairwise_sum(b, 0, b.size) != float(sum(b.tolist()))
+            for b in (a[lo:], a[lo:] * 1.1, a[lo:] ** 0.5)
+        )
+
+
+_TERMS_SCRIPT = """
+import numpy as np
+from posetrack.tracking.cloudgrid import CloudGrid
+from posetrack.tracking.voting import hypothesis_terms
+rng = np.random.default_rng(0)
+cloud = rng.normal(size=(400, 3))
+verts = rng.normal(size=(300, 3))
+fit, data = hypothesis_terms(verts[:151], verts, cloud[:20], CloudGrid(cloud),
+                             samples_w=cloud[::2], data_cutoff_m=0.1)
+print(repr(fit), repr(data))
+"""
+
+
+def test_the_compiled_score_runs_again_from_numbas_cache(tmp_path: Path) -> None:
+    """A second process loads the score kernel from numba's on-disk cache and gets the
+    same numbers (a recursive kernel loaded from the cache once crashed the process)."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    runs = [
+        subprocess.run(
+            [sys.executable, "-c", _TERMS_SCRIPT], env=env, capture_output=True, text=True
+        )
+        for _ in range(2)
+    ]
+    for r in runs:
+        assert r.returncode == 0, r.stderr[-2000:]
+    assert any(tmp_path.rglob("*.nbc"))  # the second run had a cache to load
+    assert runs[0].stdout == runs[1].stdout and "nan" not in runs[0].stdout
