@@ -468,19 +468,16 @@ def _vertex_dofs(
     return vertex_dofs, vertex_n_dofs
 
 
-def _bone_slots(
-    vertex_dofs: IntArray, bone_ids: IntArray, bone_dofs: IntArray, bone_n_dofs: IntArray
-) -> IntArray:
+def _bone_slots(vertex_dofs: IntArray, bone_ids: IntArray, bone_dofs: IntArray) -> IntArray:
     """:attr:`SkinModel.vertex_bone_slots`: per vertex, bone and bone DOF, its position in
     the vertex's row of ``vertex_dofs`` (-1 where the bone has no such DOF)."""
-    n, k = bone_ids.shape
-    slots = np.full((n, k, bone_dofs.shape[1]), -1, dtype=np.int64)
-    for i in range(n):
-        pos = {int(d): a for a, d in enumerate(vertex_dofs[i]) if d >= 0}
-        for j in range(k):
-            b = int(bone_ids[i, j])
-            for m in range(int(bone_n_dofs[b])):
-                slots[i, j, m] = pos.get(int(bone_dofs[b, m]), -1)
+    n = bone_ids.shape[0]
+    pos = np.full((n, N_DOF + 1), -1, dtype=np.int64)  # column N_DOF: the padding's -1
+    rows, cols = np.nonzero(vertex_dofs >= 0)
+    pos[rows, vertex_dofs[rows, cols]] = cols
+    dofs = bone_dofs[bone_ids]  # (n, K, L), -1 padded
+    dofs = np.where(dofs >= 0, dofs, N_DOF)
+    slots: IntArray = np.take_along_axis(pos, dofs.reshape(n, -1), axis=1).reshape(dofs.shape)
     return slots
 
 
@@ -535,7 +532,7 @@ def _build(sk: Skeleton, mesh: BodyMesh, vertex_ids: NDArray[np.integer] | None)
         "dominant_bone": dominant,
         "vertex_dofs": vertex_dofs,
         "vertex_n_dofs": vertex_n_dofs,
-        "vertex_bone_slots": _bone_slots(vertex_dofs, bone_ids, bone_dofs, bone_n_dofs),
+        "vertex_bone_slots": _bone_slots(vertex_dofs, bone_ids, bone_dofs),
         "lower": np.ascontiguousarray(lo),
         "upper": np.ascontiguousarray(hi),
     }
