@@ -31,13 +31,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
-from scipy.spatial import cKDTree
 
 from posetrack.body.mirror import mirror_theta
 from posetrack.body.rotations import shortest_arc
 from posetrack.body.skeleton import DOF_GROUPS, JOINT_INDEX, N_DOF, group_slice
+from posetrack.tracking.cloudgrid import grid_bins
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.voting import nearest_vertex_distances
 
@@ -49,6 +47,7 @@ __all__ = [
     "Limb",
     "leg_exchanges",
     "limb_table",
+    "linked_components",
     "swing_limb",
     "swings",
     "unexplained_targets",
@@ -155,9 +154,7 @@ def unexplained_targets(
         pts = cloud[_far_from(cloud, verts, float(cloud_m))]
         n = pts.shape[0]
         if n >= CLUSTER_MIN_POINTS:
-            pairs = cKDTree(pts).query_pairs(CLUSTER_LINK_M, output_type="ndarray")
-            graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-            _, labels = connected_components(graph, directed=False)
+            labels = linked_components(pts, CLUSTER_LINK_M)
             sizes = np.bincount(labels)
             centre = verts.mean(axis=0)
             for c in np.argsort(-sizes, kind="stable")[:max_targets]:
@@ -197,6 +194,65 @@ def swings(
                 found.append((-lost[i], len(found), start))
     found.sort(key=lambda f: (f[0], f[1]))
     return [f[2] for f in found[:max_swings]]
+
+
+@numba.njit(cache=True)
+def linked_components(points: FloatArray, link_m: float) -> NDArray[np.int64]:
+    """Connected components of points (n, 3) linked when at most ``link_m`` apart:
+    (n,) labels, numbered in the order of each component's first point (as
+    ``scipy.sparse.csgraph.connected_components`` numbers them).  A breadth-first
+    search over a grid of cells ``link_m`` wide (every neighbour of a point lies in the
+    27 cells around its own)."""
+    n = points.shape[0]
+    labels = np.full(n, -1, dtype=np.int64)
+    if n == 0:
+        return labels
+    lo = points[0].copy()
+    hi = points[0].copy()
+    for i in range(n):
+        for c in range(3):
+            lo[c] = min(lo[c], points[i, c])
+            hi[c] = max(hi[c], points[i, c])
+    h = link_m
+    for c in range(3):  # at most 64 cells along an axis
+        h = max(h, (hi[c] - lo[c]) / 63.0)
+    dims = np.empty(3, dtype=np.int64)
+    for c in range(3):
+        dims[c] = int((hi[c] - lo[c]) / h) + 1
+    start, order = grid_bins(points, lo, h, dims)
+    r2 = link_m * link_m
+    queue = np.empty(n, dtype=np.int64)
+    label = 0
+    for seed in range(n):
+        if labels[seed] >= 0:
+            continue
+        labels[seed] = label
+        queue[0] = seed
+        head, tail = 0, 1
+        while head < tail:
+            i = queue[head]
+            head += 1
+            x, y, z = points[i, 0], points[i, 1], points[i, 2]
+            cx = min(int((x - lo[0]) / h), dims[0] - 1)
+            cy = min(int((y - lo[1]) / h), dims[1] - 1)
+            cz = min(int((z - lo[2]) / h), dims[2] - 1)
+            for ax in range(max(cx - 1, 0), min(cx + 2, dims[0])):
+                for ay in range(max(cy - 1, 0), min(cy + 2, dims[1])):
+                    for az in range(max(cz - 1, 0), min(cz + 2, dims[2])):
+                        c = (ax * dims[1] + ay) * dims[2] + az
+                        for k in range(start[c], start[c + 1]):
+                            j = order[k]
+                            if labels[j] >= 0:
+                                continue
+                            dx = points[j, 0] - x
+                            dy = points[j, 1] - y
+                            dz = points[j, 2] - z
+                            if dx * dx + dy * dy + dz * dz <= r2:
+                                labels[j] = label
+                                queue[tail] = j
+                                tail += 1
+        label += 1
+    return labels
 
 
 @numba.njit(cache=True)

@@ -9,6 +9,11 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from posetrack.body.mesh import build_mesh
 from posetrack.body.skeleton import JOINT_INDEX, N_DOF, default_skeleton, group_slice, theta_limits
@@ -20,6 +25,7 @@ from posetrack.tracking.repair import (
     CLUSTER_MIN_POINTS,
     leg_exchanges,
     limb_table,
+    linked_components,
     swing_limb,
     unexplained_targets,
 )
@@ -247,3 +253,32 @@ def test_swap_legs_is_validated() -> None:
         with pytest.raises(ConfigError, match="swap_screen_m"):
             TrackerLoopParams(swap_screen_m=bad)
     assert TrackerLoopParams(swap_screen_m=math.inf).swap_screen_m == math.inf
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n=st.integers(0, 300),
+    spread=st.floats(0.01, 3.0),
+    link=st.floats(0.005, 0.3),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_linked_components_equal_scipys(n: int, spread: float, link: float, seed: int) -> None:
+    """The clusters of unexplained points: the components (and their numbering) of the
+    graph that links points at most ``link`` apart, as scipy finds them."""
+    rng = np.random.default_rng(seed)
+    centres = rng.normal(size=(4, 3)) * spread
+    pts = centres[rng.integers(0, 4, n)] + rng.normal(size=(n, 3)) * spread * 0.05
+    got = linked_components(pts, link)
+    if n == 0:
+        assert got.shape == (0,)
+        return
+    pairs = cKDTree(pts).query_pairs(link, output_type="ndarray")
+    graph = coo_matrix((np.ones(pairs.shape[0]), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, ref = connected_components(graph, directed=False)
+    np.testing.assert_array_equal(got, ref)
+
+
+def test_linked_components_by_hand() -> None:
+    pts = np.array([[0.0, 0, 0], [5.0, 0, 0], [0.05, 0, 0], [0.1, 0, 0], [5.0, 0.01, 0]])
+    assert linked_components(pts, 0.06).tolist() == [0, 1, 0, 0, 1]
+    assert linked_components(pts, 0.04).tolist() == [0, 1, 2, 3, 1]
