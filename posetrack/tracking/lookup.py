@@ -8,37 +8,29 @@ candidate labelling (eq. 1).  When the extrema *jump* (no permutation passes, or
 extremum lies farther than ``jump_m`` from every extremum of the previous frame) the
 permutations that give the two lowest extrema to the feet (both orders) and the other
 three to the hands and the head (all orders) are added; in the first frame they are the
-only ones.  For every σ the K nearest database poses are found (:func:`k_nearest`), and the best
+only ones.  For every σ the K nearest database poses are found, and the best
 candidate minimises ``λ·δ + (1 − λ)·d_P(candidate, previous)`` (eq. 3, λ = 0.5), where
 δ is the mean end-effector distance of eq. 2 (the 15-D distance divided by 5).
 
 Nearest neighbours
 ------------------
-:func:`k_nearest` compares every query with every database pose in a compiled loop over
-the transposed features (the loop runs along the poses, four dimensions at a time) and
-keeps the K nearest by a partial sort.  In 15 dimensions with K = 256 of a few thousand
-poses a kd-tree visits most of its leaves anyway: for the 12 permutations of a frame
-whose extrema jumped this is 5× faster than ``scipy.spatial.cKDTree.query`` (0.34
-against 1.7 ms), and it gives the same distances to the bit (the squared distance
-summed as cKDTree sums it: four running sums over the dimensions in blocks of four,
-added, then the remaining dimensions) and the same neighbours in the same order.
-
-Normalised frame
-----------------
-Database features are stored relative to the pelvis with the heading removed
-(:mod:`posetrack.database`).  The depth image does not show the pelvis, so both sides
-are expressed relative to a point they can both compute: the query relative to the
-centroid of the point cloud, each database pose relative to the centroid of its
-camera-facing surface (the mesh vertices whose normals face +Z, the camera side of a
-normalised pose, each vertex weighted by the image area it covers), both turned by the
-estimated viewing heading.  A chosen pose is
-placed back in the tracker frame with that heading and with its surface centroid on
-the cloud's centroid.
+The K nearest database poses of every permutation's query and eq. 3 over them are one
+compiled pass (:func:`_best_rows`): every query is compared with every database pose
+over the transposed features (the loop runs along the poses, four dimensions at a
+time), a partial sort gives each query's K-th smallest distance, and every pose within
+it is scored.  In 15 dimensions with K = 256 of a few thousand poses a kd-tree visits
+most of its leaves anyway.  The distances are ``scipy.spatial.cKDTree``'s to the bit
+(the squared distance summed as cKDTree sums it: four running sums over the dimensions
+in blocks of four, added, then the remaining dimensions), so the neighbours and the
+scores are those of a kd-tree query followed by eq. 3; only exact ties could be broken
+otherwise (here the lower database row).  For the 12 permutations of a frame whose
+extrema jumped the search alone is 5× faster than ``cKDTree.query``.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass, field
 
 import numba
@@ -104,8 +96,7 @@ class LookupParams:
         continuity term holds back the pose that the features ask for; λ = 0.7 with
         K = 256 was worse overall (62.0 mm), and so was a denser database instead
         (threshold 10 mm at K = 16: 69.5 mm).  The cost is small: the τ-gated
-        permutations are few, and the neighbour search (:func:`k_nearest`) and eq. 3 are
-        vectorised.
+        permutations are few, and the neighbour search and eq. 3 are one compiled pass.
     lam : float
         Eq. 3 weight λ of the feature distance against the pose distance (0.5).
     jump_m : float
@@ -202,7 +193,7 @@ class LookupIndex:
     features_rel_m : (S, 15) float64
         Features relative to that centroid.
     features_t : (15, S) float64
-        ``features_rel_m`` transposed (C-contiguous), as :func:`k_nearest` takes them.
+        ``features_rel_m`` transposed (C-contiguous), as :func:`_best_rows` takes them.
     """
 
     db: PoseDatabase
@@ -432,21 +423,6 @@ def _permutations(
     return perms, augmented
 
 
-def _eq3(
-    index: LookupIndex,
-    idx: IntArray,
-    delta: FloatArray,
-    ref_theta: FloatArray,
-    model: Skeleton,
-    lam: float,
-) -> FloatArray:
-    """Eq. 3, ``λ δ + (1 − λ) d_P(candidate, reference)``, for the candidate rows ``idx``
-    (P, K) with eq. 2 distances ``delta`` (P, K), metres."""
-    dp = index.pose_distances(ref_theta, model)[idx]
-    out: FloatArray = lam * delta + (1.0 - lam) * dp
-    return out
-
-
 def lookup_candidates(
     index: LookupIndex,
     extrema_w: NDArray[np.floating],
@@ -503,66 +479,32 @@ def lookup_candidates(
     rel = (e - c) @ r_inv.T  # (5, 3): relative to the centroid, heading removed
     queries = rel[perms].reshape(perms.shape[0], 15)
     k = min(params.k_nearest, index.db.size)
-    dist, idx = k_nearest(index.features_t, queries, k)
-    delta = dist / 5.0
-    score = delta
-    if not first or params.first_frame_prior:
+    with_prior = not first or params.first_frame_prior
+    if with_prior:
         ref = neutral_pose() if first else np.asarray(prev_theta_w, dtype=np.float64)
-        score = _eq3(index, idx, delta, ref, model, params.lam)
+        dp = index.pose_distances(ref, model)
+    else:
+        dp = np.zeros(0)
+    rows, perm_of, score, delta = _best_rows(
+        np.ascontiguousarray(queries), index.features_t, k, dp, float(params.lam), with_prior,
+        n_candidates,
+    )  # fmt: skip
     out: list[LookupResult] = []
-    for p_best, k_best in _distinct_best(score, idx, n_candidates):
-        row = int(idx[p_best, k_best])
+    for j in range(rows.shape[0]):
+        row = int(rows[j])
         theta = pose_in_world(index.db.theta[row], heading_rad, index.centroid_m[row], c)
         out.append(
             LookupResult(
                 theta_w=theta,
                 index=row,
-                permutation=perms[p_best].copy(),
-                score=float(score[p_best, k_best]),
-                delta_m=float(delta[p_best, k_best]),
+                permutation=perms[perm_of[j]].copy(),
+                score=float(score[j]),
+                delta_m=float(delta[j]),
                 n_permutations=int(perms.shape[0]),
                 augmented=augmented,
             )
         )
     return out
-
-
-def k_nearest(features_t: FloatArray, queries: FloatArray, k: int) -> tuple[FloatArray, IntArray]:
-    """The ``k`` nearest of S points to each query, nearest first (module docstring,
-    "Nearest neighbours").
-
-    Parameters
-    ----------
-    features_t : (D, S) float64
-        The points, transposed, C-contiguous.
-    queries : (P, D) float
-    k : int
-        In [1, S].
-
-    Returns
-    -------
-    dist : (P, k) float64
-        Euclidean distances, ascending (ties: the lower index first).
-    idx : (P, k) int64
-        The points' indices.
-    """
-    q = np.ascontiguousarray(queries, dtype=np.float64)
-    d, n = features_t.shape
-    if q.ndim != 2 or q.shape[1] != d:
-        raise ValueError(f"queries must have shape (P, {d}), got {q.shape}")
-    if not 1 <= k <= n:
-        raise ValueError(f"k must be in [1, {n}], got {k}")
-    d2 = _squared_distances(q, features_t)
-    if k < n:
-        part = np.argpartition(d2, k - 1, axis=1)[:, :k]
-        part.sort(axis=1)  # index order, so that the stable sort breaks ties by index
-    else:
-        part = np.tile(np.arange(n), (q.shape[0], 1))
-    near = np.take_along_axis(d2, part, axis=1)
-    order = np.argsort(near, axis=1, kind="stable")
-    idx = np.take_along_axis(part, order, axis=1).astype(np.int64, copy=False)
-    dist: FloatArray = np.sqrt(np.take_along_axis(near, order, axis=1))
-    return dist, idx
 
 
 @numba.njit(cache=True)
@@ -609,20 +551,53 @@ def _squared_distances(q: FloatArray, xt: FloatArray) -> FloatArray:
     return out
 
 
-def _distinct_best(score: FloatArray, idx: IntArray, n: int) -> list[tuple[int, int]]:
-    """(permutation, neighbour) positions of the ``n`` best scores of distinct database
-    rows, best first (ties: the earlier position)."""
-    flat = score.ravel()
-    order = np.argsort(flat, kind="stable") if n > 1 else [int(np.argmin(flat))]
-    seen: set[int] = set()
-    out: list[tuple[int, int]] = []
-    for f in order:
-        p, k = np.unravel_index(int(f), score.shape)
-        row = int(idx[p, k])
-        if row in seen:
-            continue
-        seen.add(row)
-        out.append((int(p), int(k)))
-        if len(out) >= n:
+@numba.njit(cache=True)
+def _best_rows(
+    queries: FloatArray,
+    features_t: FloatArray,
+    k: int,
+    dp: FloatArray,
+    lam: float,
+    with_prior: bool,
+    n_best: int,
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+    """Eq. 3 over the ``k`` nearest database poses of every permutation's query
+    (P, 15), and the ``n_best`` distinct rows of lowest score (module docstring,
+    "Nearest neighbours").
+
+    The score of a row under a permutation is ``lam δ + (1 − lam) dp[row]``
+    (``with_prior``; else δ alone), with δ the 15-D distance / 5; a row counts under
+    the permutations for which it is among the ``k`` nearest (rows as far as the k-th
+    all count).  Returns the rows, best first (ties: the lower row), the permutation of
+    each row's best score (ties: the first), that score and its δ.
+    """
+    d2 = _squared_distances(queries, features_t)
+    n_q, n = d2.shape
+    best = np.full(n, np.inf)
+    best_perm = np.full(n, -1, dtype=np.int64)
+    best_delta = np.zeros(n)
+    for p in range(n_q):
+        row = d2[p]
+        kth = np.partition(row.copy(), k - 1)[k - 1] if k < n else np.inf
+        for s in range(n):
+            if row[s] <= kth:
+                delta = math.sqrt(row[s]) / 5.0
+                sc = lam * delta + (1.0 - lam) * dp[s] if with_prior else delta
+                if sc < best[s]:
+                    best[s] = sc
+                    best_perm[s] = p
+                    best_delta[s] = delta
+    m = min(n_best, n)
+    rows = np.empty(m, dtype=np.int64)
+    scores = np.empty(m)
+    taken = 0
+    for _ in range(m):
+        r = np.argmin(best)  # the first of equal scores: the lower row
+        if not best[r] < np.inf:
             break
-    return out
+        rows[taken] = r
+        scores[taken] = best[r]
+        taken += 1
+        best[r] = np.inf
+    rows = rows[:taken]
+    return rows, best_perm[rows], scores[:taken], best_delta[rows]

@@ -11,8 +11,8 @@ from scipy.spatial import cKDTree
 from posetrack.body.skeleton import N_DOF
 from posetrack.tracking.lookup import (
     LookupParams,
+    _best_rows,
     feet_lowest_permutations,
-    k_nearest,
     neutral_pose,
     pose_in_world,
     tau_permutations,
@@ -160,28 +160,63 @@ def test_pose_distances_of_every_database_pose_and_their_cache() -> None:
     np.testing.assert_array_equal(index.pose_distances(ref, skel), got)
 
 
-@pytest.mark.parametrize(("dim", "k"), [(15, 256), (15, 1), (6, 40), (3, 500)])
-def test_k_nearest_equals_the_kd_tree_to_the_bit(dim: int, k: int) -> None:
-    """The lookup's neighbours: cKDTree's distances (bit for bit) and indices, nearest first."""
-    rng = np.random.default_rng(dim + k)
-    pts = rng.normal(scale=0.3, size=(500, dim))
-    queries = rng.normal(scale=0.3, size=(7, dim))
-    dist, idx = k_nearest(np.ascontiguousarray(pts.T), queries, k)
-    ref_d, ref_i = cKDTree(pts).query(queries, k=k)
-    assert dist.shape == idx.shape == (7, k)
-    np.testing.assert_array_equal(dist, np.asarray(ref_d).reshape(7, k))
-    np.testing.assert_array_equal(idx, np.asarray(ref_i).reshape(7, k))
-    # and they are the nearest, by brute force in numpy
-    d_all = np.linalg.norm(queries[:, None] - pts[None], axis=-1)
-    np.testing.assert_allclose(dist, np.sort(d_all, axis=1)[:, :k], rtol=1e-12)
+def _eq3_by_kd_tree(
+    pts: np.ndarray, queries: np.ndarray, k: int, dp: np.ndarray | None, lam: float, n: int
+) -> tuple[list[int], list[int], list[float], list[float]]:
+    """The reference: a kd-tree's k nearest of each query, eq. 3 over them, and the n
+    best distinct rows in the order of a stable sort of the flat (query, neighbour)
+    scores."""
+    dist, idx = cKDTree(pts).query(queries, k=k)
+    dist, idx = np.asarray(dist).reshape(len(queries), k), np.asarray(idx).reshape(len(queries), k)
+    delta = dist / 5.0
+    score = delta if dp is None else lam * delta + (1.0 - lam) * dp[idx]
+    rows: list[int] = []
+    perms: list[int] = []
+    scores: list[float] = []
+    deltas: list[float] = []
+    for f in np.argsort(score.ravel(), kind="stable"):
+        p, j = np.unravel_index(int(f), score.shape)
+        if int(idx[p, j]) in rows:
+            continue
+        rows.append(int(idx[p, j]))
+        perms.append(int(p))
+        scores.append(float(score[p, j]))
+        deltas.append(float(delta[p, j]))
+        if len(rows) == n:
+            break
+    return rows, perms, scores, deltas
 
 
-def test_k_nearest_breaks_ties_by_index_and_checks_its_input() -> None:
-    pts = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, 0.0], [0.0, -1.0]])
-    dist, idx = k_nearest(np.ascontiguousarray(pts.T), np.zeros((1, 2)), 5)
-    assert idx.tolist() == [[3, 0, 1, 2, 4]]
-    np.testing.assert_array_equal(dist, [[0.0, 1.0, 1.0, 1.0, 1.0]])
-    with pytest.raises(ValueError, match="k must be"):
-        k_nearest(np.ascontiguousarray(pts.T), np.zeros((1, 2)), 6)
-    with pytest.raises(ValueError, match="queries must have shape"):
-        k_nearest(np.ascontiguousarray(pts.T), np.zeros((1, 3)), 2)
+@pytest.mark.parametrize(("k", "n", "prior"), [(256, 1, True), (256, 8, True), (40, 3, False),
+                                               (500, 5, True), (1, 1, False)])  # fmt: skip
+def test_best_rows_equal_a_kd_tree_and_eq_3_to_the_bit(k: int, n: int, prior: bool) -> None:
+    """The lookup's compiled pass against a kd-tree query followed by eq. 3: the same
+    rows, permutations, scores and δ, bit for bit (no exact ties in random data)."""
+    rng = np.random.default_rng(k + n)
+    pts = rng.normal(scale=0.3, size=(500, 15))
+    queries = rng.normal(scale=0.3, size=(12, 15))
+    dp = rng.uniform(0.0, 0.2, size=500) if prior else None
+    got = _best_rows(
+        queries, np.ascontiguousarray(pts.T), k, dp if prior else np.zeros(0), 0.5, prior, n
+    )
+    ref = _eq3_by_kd_tree(pts, queries, k, dp, 0.5, n)
+    assert [a.tolist() for a in got] == [list(r) for r in ref]
+    assert len(ref[0]) == min(n, 500)
+    # the prior matters: without it other rows win
+    if prior and n > 1:
+        assert _eq3_by_kd_tree(pts, queries, k, None, 0.5, n)[0] != ref[0]
+
+
+def test_best_rows_keep_only_the_k_nearest_of_each_query() -> None:
+    # row 2 is the nearest to nobody within k = 1, however small its prior distance
+    pts = np.array([[0.0], [1.0], [0.6]])
+    queries = np.array([[0.1], [0.9]])
+    dp = np.array([0.5, 0.5, 0.0])
+    feats = np.ascontiguousarray(pts.T)
+    rows, perms, scores, deltas = _best_rows(queries, feats, 1, dp, 0.5, True, 3)
+    assert rows.tolist() == [0, 1] and perms.tolist() == [0, 1]
+    np.testing.assert_allclose(deltas, [0.1 / 5, 0.1 / 5])
+    np.testing.assert_allclose(scores, [0.5 * 0.02 + 0.25, 0.5 * 0.02 + 0.25])
+    # with k = 2 it is the second nearest of both, and its prior makes it the best
+    rows2, _, scores2, _ = _best_rows(queries, feats, 2, dp, 0.5, True, 3)
+    assert rows2[0] == 2 and scores2[0] == pytest.approx(0.5 * 0.3 / 5)
