@@ -170,15 +170,25 @@ def feet_lowest_permutations(extrema_w: NDArray[np.floating]) -> IntArray:
     """
     e = np.asarray(extrema_w, dtype=np.float64)
     order = np.argsort(e[:, 1], kind="stable")
-    low, high = order[:2], order[2:]
+    out: IntArray = order[_FEET_LOWEST_RANKS]
+    return out
+
+
+def _feet_lowest_ranks() -> IntArray:
+    """The rows of :func:`feet_lowest_permutations` in height ranks (0, 1: the two
+    lowest extrema): the feet take ranks (0, 1) then (1, 0), the hands and the head
+    ranks 2-4 in every order."""
     rows = []
-    for feet in (low, low[::-1]):
-        for upper in itertools.permutations(high):
+    for feet in ((0, 1), (1, 0)):
+        for upper in itertools.permutations((2, 3, 4)):
             row = np.empty(5, dtype=np.int64)
             row[list(_FEET)] = feet
             row[list(_UPPER)] = upper
             rows.append(row)
     return np.array(rows, dtype=np.int64)
+
+
+_FEET_LOWEST_RANKS = _feet_lowest_ranks()
 
 
 @dataclass(frozen=True, eq=False)
@@ -419,7 +429,11 @@ def _permutations(
         jump = bool(np.any(d > params.jump_m))
     augmented = perms.shape[0] == 0 or jump
     if augmented:
-        perms = np.unique(np.vstack([perms, feet_lowest_permutations(e)]), axis=0)
+        # the union, rows in lexicographic order (as np.unique(..., axis=0) gives them)
+        rows = {tuple(r) for r in perms.tolist()} | {
+            tuple(r) for r in feet_lowest_permutations(e).tolist()
+        }
+        perms = np.array(sorted(rows), dtype=np.int64).reshape(-1, 5)
     return perms, augmented
 
 
@@ -551,7 +565,6 @@ def _squared_distances(q: FloatArray, xt: FloatArray) -> FloatArray:
     return out
 
 
-@numba.njit(cache=True)
 def _best_rows(
     queries: FloatArray,
     features_t: FloatArray,
@@ -572,15 +585,29 @@ def _best_rows(
     each row's best score (ties: the first), that score and its δ.
     """
     d2 = _squared_distances(queries, features_t)
+    n = d2.shape[1]
+    # each query's k-th smallest squared distance (numpy's selection: numba's is slower)
+    kth = np.partition(d2, k - 1, axis=1)[:, k - 1] if k < n else np.full(d2.shape[0], np.inf)
+    out: tuple[IntArray, IntArray, FloatArray, FloatArray] = _score_rows(
+        d2, np.ascontiguousarray(kth), dp, lam, with_prior, n_best
+    )
+    return out
+
+
+@numba.njit(cache=True)
+def _score_rows(
+    d2: FloatArray, kth: FloatArray, dp: FloatArray, lam: float, with_prior: bool, n_best: int
+) -> tuple[IntArray, IntArray, FloatArray, FloatArray]:
+    """The kernel of :func:`_best_rows` on the squared distances (P, S) and each
+    query's k-th smallest of them (P,)."""
     n_q, n = d2.shape
     best = np.full(n, np.inf)
     best_perm = np.full(n, -1, dtype=np.int64)
     best_delta = np.zeros(n)
     for p in range(n_q):
         row = d2[p]
-        kth = np.partition(row.copy(), k - 1)[k - 1] if k < n else np.inf
         for s in range(n):
-            if row[s] <= kth:
+            if row[s] <= kth[p]:
                 delta = math.sqrt(row[s]) / 5.0
                 sc = lam * delta + (1.0 - lam) * dp[s] if with_prior else delta
                 if sc < best[s]:
