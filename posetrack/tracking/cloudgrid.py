@@ -8,7 +8,11 @@ frame; building the tree costs 0.65 ms a frame.  :class:`CloudGrid` gives the sa
 answers (the distance exactly; the index of one of the nearest points where several
 are equally near) from a grid of cubic cells built by a counting sort: it searches the
 cells around the query's in rings of growing Chebyshev distance and stops once no
-farther ring can hold a nearer point (or one within the bound).
+farther ring can hold a nearer point (or one within the bound).  The points'
+coordinates are kept in cell order as well, one array per axis, so that the cells of a
+ring that are neighbours along z are one contiguous run (1.35-1.7× faster than
+reaching each point through the cell's index list: the 151 C_χ vertices against
+SR4000 and Kinect clouds of walk, bounds 5 cm to none).
 
 ``CloudGrid`` has the part of ``cKDTree``'s interface the tracker uses (``n`` and
 ``query(x, k=1, workers=1, distance_upper_bound=inf)``), so either can be passed where
@@ -27,8 +31,9 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 #: A grid as compiled kernels take it (:attr:`CloudGrid.kernel_grid`): ``(points, lo,
-#: cell_m, dims, start, order)``.
-GridArgs = tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray]
+#: cell_m, dims, start, order, sorted_xyz)``, the last the points' coordinates (3, N) in
+#: cell order (point ``order[k]`` is column ``k``).
+GridArgs = tuple[FloatArray, FloatArray, float, IntArray, IntArray, IntArray, FloatArray]
 
 __all__ = [
     "DEFAULT_CELL_M",
@@ -83,12 +88,16 @@ class CloudGrid:
         self._lo = lo.astype(np.float64)
         self._dims = (np.floor((hi - lo) / h).astype(np.int64) + 1).astype(np.int64)
         self._start, self._order = grid_bins(pts, self._lo, h, self._dims)
+        self._sorted = np.ascontiguousarray(pts[self._order].T)
 
     @property
     def kernel_grid(self) -> GridArgs:
         """The grid as compiled code takes it: ``(points, lo, cell_m, dims, start,
-        order)`` (:func:`nearest_point`)."""
-        return (self.points, self._lo, self.cell_m, self._dims, self._start, self._order)
+        order, sorted_xyz)`` (:data:`GridArgs`, :func:`nearest_point`)."""
+        return (
+            self.points, self._lo, self.cell_m, self._dims, self._start, self._order,
+            self._sorted,
+        )  # fmt: skip
 
     def query(
         self,
@@ -126,9 +135,7 @@ class CloudGrid:
         bound = float(distance_upper_bound)
         if math.isnan(bound) or bound < 0.0:
             raise ValueError(f"distance_upper_bound must be >= 0, got {bound}")
-        return nearest_in_grid(
-            q, self.points, self._lo, self.cell_m, self._dims, self._start, self._order, bound
-        )
+        return nearest_in_grid(q, self.kernel_grid, bound)
 
 
 @numba.njit(cache=True)
@@ -164,28 +171,18 @@ def grid_bins(
 
 
 @numba.njit(cache=True)
-def nearest_in_grid(
-    q: FloatArray,
-    pts: FloatArray,
-    lo: FloatArray,
-    h: float,
-    dims: IntArray,
-    start: IntArray,
-    order: IntArray,
-    bound: float,
-) -> tuple[FloatArray, IntArray]:
-    """The kernel of :meth:`CloudGrid.query`: the nearest of ``pts`` (binned by
-    :func:`grid_bins` into ``start`` / ``order``) to each of ``q`` nearer than ``bound``
-    (:func:`nearest_point` for each)."""
+def nearest_in_grid(q: FloatArray, grid: GridArgs, bound: float) -> tuple[FloatArray, IntArray]:
+    """The kernel of :meth:`CloudGrid.query`: the nearest point of the grid to each of
+    ``q`` (m, 3) nearer than ``bound`` (:func:`nearest_point` for each)."""
     m = q.shape[0]
-    n = pts.shape[0]
+    n = grid[0].shape[0]
     dist = np.full(m, np.inf)
     idx = np.full(m, n, dtype=np.int64)
     if n == 0:
         return dist, idx
     b2 = bound * bound if bound < np.inf else np.inf
     for p in range(m):
-        best, best_i = nearest_point(q[p, 0], q[p, 1], q[p, 2], pts, lo, h, dims, start, order, b2)
+        best, best_i = nearest_point(q[p, 0], q[p, 1], q[p, 2], grid, b2)
         if best_i < n:
             dist[p] = math.sqrt(best)
             idx[p] = best_i
@@ -193,28 +190,20 @@ def nearest_in_grid(
 
 
 @numba.njit(cache=True)
-def nearest_point(
-    px: float,
-    py: float,
-    pz: float,
-    pts: FloatArray,
-    lo: FloatArray,
-    h: float,
-    dims: IntArray,
-    start: IntArray,
-    order: IntArray,
-    b2: float,
-) -> tuple[float, int]:
-    """The nearest of ``pts`` (N >= 1, binned as in :func:`nearest_in_grid`) to the point
-    ``(px, py, pz)`` whose squared distance is below ``b2``: (squared distance, index),
-    or ``(b2, N)`` when there is none; ties go to the lower index.
+def nearest_point(px: float, py: float, pz: float, grid: GridArgs, b2: float) -> tuple[float, int]:
+    """The nearest point of the grid (N >= 1 points) to ``(px, py, pz)`` whose squared
+    distance is below ``b2``: (squared distance, index), or ``(b2, N)`` when there is
+    none; ties go to the lower index.
 
     A point in a cell at Chebyshev cell distance ``d`` from the query's cell is at
     least ``(d - 1) h`` away, so once ring ``r`` is searched no point beyond it is
     nearer than ``r h``: stop when the best is within that, or ``r h`` reaches the
-    bound.
+    bound.  The cells of a ring along z that are next to each other are one run of the
+    cell-ordered coordinates.
     """
-    n = pts.shape[0]
+    _, lo, h, dims, start, order, xyz = grid
+    n = order.shape[0]
+    xs, ys, zs = xyz[0], xyz[1], xyz[2]
     nx, ny, nz = dims[0], dims[1], dims[2]
     # the query's cell, possibly outside the grid (floor, as integers)
     qx = math.floor((px - lo[0]) / h)
@@ -235,22 +224,29 @@ def nearest_point(
         for cx in range(x0, x1 + 1):
             ex = abs(cx - qx) == r
             for cy in range(y0, y1 + 1):
-                on_shell = ex or abs(cy - qy) == r
-                # on the x-y shell every z of the box is in the ring; inside it only
-                # the two z faces are (the cells within were searched already)
-                cz = z0 if on_shell else qz - r
-                while cz <= (z1 if on_shell else qz + r):
-                    if 0 <= cz < nz:
-                        c = (cx * ny + cy) * nz + cz
-                        for k in range(start[c], start[c + 1]):
+                col = (cx * ny + cy) * nz
+                # on the x-y shell every z of the box is in the ring (one run); inside
+                # it only the two z faces are (the cells within were searched already)
+                n_runs = 1 if ex or abs(cy - qy) == r else 2
+                for run in range(n_runs):
+                    if n_runs == 1:
+                        a, b = z0, z1
+                        if a > b:
+                            continue
+                    else:
+                        a = qz - r if run == 0 else qz + r
+                        b = a
+                        if a < 0 or a >= nz:
+                            continue
+                    for k in range(start[col + a], start[col + b + 1]):
+                        dx = xs[k] - px
+                        dy = ys[k] - py
+                        dz = zs[k] - pz
+                        d2 = dx * dx + dy * dy + dz * dz
+                        if d2 <= best:
                             i = order[k]
-                            dx = pts[i, 0] - px
-                            dy = pts[i, 1] - py
-                            dz = pts[i, 2] - pz
-                            d2 = dx * dx + dy * dy + dz * dz
-                            if d2 < best or (d2 == best and best_i < n and i < best_i):
+                            if d2 < best or (best_i < n and i < best_i):
                                 best = d2
                                 best_i = i
-                    cz += 1 if on_shell else max(1, 2 * r)
         r += 1
     return best, best_i

@@ -700,21 +700,18 @@ def _nearest_cloud(
     grid: GridArgs,
     tau: float,
 ) -> tuple[FloatArray, IntArray]:
-    """Nearest cloud point (grid of :class:`~posetrack.tracking.cloudgrid.CloudGrid`:
-    ``(points, lo, cell_m, dims, start, order)``) of the vertices in ``which`` within
+    """Nearest cloud point (grid of a :class:`~posetrack.tracking.cloudgrid.CloudGrid`,
+    :data:`~posetrack.tracking.cloudgrid.GridArgs`) of the vertices in ``which`` within
     ``tau``: distances (n,) (``inf`` beyond ``tau`` and for vertices not asked) and
     indices (n,) (the cloud's size N where there is none)."""
-    pts, lo, h, dims, start, order = grid
-    n_pts = pts.shape[0]
+    n_pts = grid[0].shape[0]
     n = verts.shape[0]
     dist = np.full(n, np.inf)
     idx = np.full(n, n_pts, dtype=np.int64)
     b2 = tau * tau if tau < np.inf else np.inf
     for i in range(n):
         if which[i]:
-            best, best_i = nearest_point(
-                verts[i, 0], verts[i, 1], verts[i, 2], pts, lo, h, dims, start, order, b2
-            )
+            best, best_i = nearest_point(verts[i, 0], verts[i, 1], verts[i, 2], grid, b2)
             if best_i < n_pts:
                 dist[i] = math.sqrt(best)
                 idx[i] = best_i

@@ -497,7 +497,6 @@ def _terms_kernel(
     with_data: bool,
 ) -> tuple[float, float]:
     """The kernel of :func:`hypothesis_terms`: (eq. 4 + eq. 5, data term or NaN)."""
-    pts, lo, h, dims, start, order = grid
     n = corr.shape[0]
     d = np.zeros(n)
     enabled, depth_z, fx, fy, cx, cy, centroid, scale, margin = occ
@@ -505,14 +504,12 @@ def _terms_kernel(
         hidden = hidden_behind(corr, depth_z, fx, fy, cx, cy, centroid, scale, margin)
     else:
         hidden = np.zeros(n, dtype=np.bool_)
-    if pts.shape[0] == 0:
+    if grid[0].shape[0] == 0:
         d[:] = np.inf
     else:
         for i in range(n):
             if not hidden[i]:  # a hidden vertex counts as explained: 0
-                best, _ = nearest_point(
-                    corr[i, 0], corr[i, 1], corr[i, 2], pts, lo, h, dims, start, order, np.inf
-                )
+                best, _ = nearest_point(corr[i, 0], corr[i, 1], corr[i, 2], grid, np.inf)
                 d[i] = math.sqrt(best)
     fit = _pairwise_sum(d, 0, n) / n if n else math.nan
     k = extrema.shape[0]
