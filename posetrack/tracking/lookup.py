@@ -44,14 +44,13 @@ from posetrack.body.skeleton import (
     N_DOF,
     Skeleton,
     group_slice,
-    segment_transforms,
 )
-from posetrack.body.skinning import skin
 from posetrack.database.normalize import normalize_theta
 from posetrack.database.sampling import mean_joint_distances
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
-from posetrack.tracking.kinematics import SkinModel, rest_vertex_normals
+from posetrack.tracking.kinematics import KinematicTables, SkinModel, skin_rotations_kernel
+from posetrack.tracking.sums import pairwise_sum
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -249,29 +248,49 @@ class LookupIndex:
         return got
 
     @classmethod
-    def build(cls, db: PoseDatabase, mesh: BodyMesh, *, chunk: int = 256) -> LookupIndex:
-        """Compute the surface centroids (skinning every pose once) and the features
-        relative to them."""
-        skel = db.skeleton
-        normals = rest_vertex_normals(mesh)
-        area = _vertex_areas(mesh)
-        rows = np.arange(mesh.bone_ids.shape[0])
-        dom = mesh.bone_ids[rows, np.argmax(mesh.bone_weights, axis=1)]
-        cents = np.empty((db.size, 3))
-        for s in range(0, db.size, chunk):
-            e = min(db.size, s + chunk)
-            verts = skin(db.theta[s:e], skel, mesh)
-            # front-facing in the normalised pose: normal rotated by the dominant bone,
-            # pointing towards +Z (the camera side)
-            rot, _ = segment_transforms(db.theta[s:e], skel)
-            n_posed = np.einsum("fvab,vb->fva", rot[:, dom], normals)
-            # each camera-facing vertex weighs as much as the image area it covers:
-            # its share of the surface times the cosine towards the camera (+Z)
-            w = area[None, :] * np.clip(n_posed[..., 2], 0.0, None)
-            tot = np.maximum(w.sum(axis=1), 1e-12)
-            cents[s:e] = (verts * w[..., None]).sum(axis=1) / tot[:, None]
+    def build(cls, db: PoseDatabase, mesh: BodyMesh) -> LookupIndex:
+        """Compute the surface centroids (skinning every pose once, compiled:
+        :func:`_surface_centroids`) and the features relative to them."""
+        model = SkinModel.build(db.skeleton, mesh, np.arange(mesh.n_vertices))
+        cents = _surface_centroids(
+            np.ascontiguousarray(db.theta, dtype=np.float64), model.tables, _vertex_areas(mesh)
+        )
         rel = db.features_m - np.tile(cents, 5)
         return cls(db, cents, rel, np.ascontiguousarray(rel.T))
+
+
+@numba.njit(cache=True)
+def _surface_centroids(thetas: FloatArray, tables: KinematicTables, area: FloatArray) -> FloatArray:
+    """Centroid of the camera-facing surface of every normalised pose (F, 42): the
+    mesh's vertices (``tables`` of a model of every vertex) weighted by the image area
+    they cover, their share of the surface ``area`` (V,) times the cosine of their
+    normal (the rest normal turned by the dominant bone) towards the camera (+Z); (F, 3).
+    """
+    rest_normals, dominant = tables[9], tables[12]
+    n = rest_normals.shape[0]
+    out = np.empty((thetas.shape[0], 3))
+    w = np.empty(n)
+    wx = np.empty(n)
+    wy = np.empty(n)
+    wz = np.empty(n)
+    for f in range(thetas.shape[0]):
+        verts, rot = skin_rotations_kernel(thetas[f], tables)
+        for i in range(n):
+            b = dominant[i]
+            nz = (
+                rot[b, 2, 0] * rest_normals[i, 0]
+                + rot[b, 2, 1] * rest_normals[i, 1]
+                + rot[b, 2, 2] * rest_normals[i, 2]
+            )
+            w[i] = area[i] * max(nz, 0.0)
+            wx[i] = verts[i, 0] * w[i]
+            wy[i] = verts[i, 1] * w[i]
+            wz[i] = verts[i, 2] * w[i]
+        tot = max(pairwise_sum(w, 0, n), 1e-12)
+        out[f, 0] = pairwise_sum(wx, 0, n) / tot
+        out[f, 1] = pairwise_sum(wy, 0, n) / tot
+        out[f, 2] = pairwise_sum(wz, 0, n) / tot
+    return out
 
 
 def _vertex_areas(mesh: BodyMesh) -> FloatArray:

@@ -220,3 +220,30 @@ def test_best_rows_keep_only_the_k_nearest_of_each_query() -> None:
     # with k = 2 it is the second nearest of both, and its prior makes it the best
     rows2, _, scores2, _ = _best_rows(queries, feats, 2, dp, 0.5, True, 3)
     assert rows2[0] == 2 and scores2[0] == pytest.approx(0.5 * 0.3 / 5)
+
+
+def test_surface_centroids_equal_the_numpy_skinning() -> None:
+    """The lookup index's compiled surface centroids against numpy's skinning and
+    posed normals (the camera-facing vertices weighted by area times cosine)."""
+    from posetrack.body.mesh import build_mesh
+    from posetrack.body.skeleton import default_skeleton, segment_transforms
+    from posetrack.body.skinning import skin
+    from posetrack.tracking.kinematics import SkinModel, rest_vertex_normals
+    from posetrack.tracking.lookup import _surface_centroids, _vertex_areas
+
+    sk = default_skeleton()
+    mesh = build_mesh(sk)
+    rng = np.random.default_rng(5)
+    thetas = rng.normal(scale=0.4, size=(6, N_DOF))
+    thetas[:, :3] = 0.0
+    model = SkinModel.build(sk, mesh, np.arange(mesh.n_vertices))
+    got = _surface_centroids(thetas, model.tables, _vertex_areas(mesh))
+    verts = skin(thetas, sk, mesh)
+    rot, _ = segment_transforms(thetas, sk)
+    dom = mesh.bone_ids[np.arange(mesh.n_vertices), np.argmax(mesh.bone_weights, axis=1)]
+    nz = np.einsum("fvb,vb->fv", rot[:, dom, 2, :], rest_vertex_normals(mesh))
+    w = _vertex_areas(mesh)[None, :] * np.clip(nz, 0.0, None)
+    ref = (verts * w[..., None]).sum(axis=1) / w.sum(axis=1)[:, None]
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
+    # the weights matter: the plain vertex mean is centimetres away
+    assert np.abs(verts.mean(axis=1) - ref).max() > 0.01

@@ -18,9 +18,9 @@ from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
 from posetrack.io.sequence import Sequence
 from posetrack.tracking.repair import swing_limb
+from posetrack.tracking.sums import pairwise_sum
 from posetrack.tracking.tracker import Tracker, TrackerLoopParams, TrackerParams, _StageClock
 from posetrack.tracking.voting import (
-    _pairwise_sum,
     data_samples,
     data_to_mesh,
     hypothesis_score,
@@ -206,11 +206,11 @@ def test_the_compiled_sum_is_numpys_to_the_bit(n: int, lo: int, seed: int) -> No
     (blocks of 128, eight running sums, splits at multiples of eight)."""
     rng = np.random.default_rng(seed)
     a = rng.exponential(size=n + lo) * 10.0 ** rng.uniform(-4, 4, size=n + lo)
-    assert _pairwise_sum(a, lo, n) == np.add.reduce(a[lo:])
+    assert pairwise_sum(a, lo, n) == np.add.reduce(a[lo:])
     # a plain running sum differs from it somewhere in such data (the test can fail)
     if n > 1000:
         assert any(
-            _pairwise_sum(b, 0, b.size) != float(sum(b.tolist()))
+            pairwise_sum(b, 0, b.size) != float(sum(b.tolist()))
             for b in (a[lo:], a[lo:] * 1.1, a[lo:] ** 0.5)
         )
 
