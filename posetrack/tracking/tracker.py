@@ -811,6 +811,10 @@ class Tracker:
         from the first five extrema, the first five are looked up as well, which do not
         depend on a track that may be wrong; if the two lookups give different poses,
         both are refined and the one with the better eq. 4 + eq. 5 score is θ^DB_t.
+        Refining only the one that scores better as it is (one refinement instead of
+        two, in about 80 % of the frames) measured worse: eq. 7 seeds 0-1 / 2-3 43.5 /
+        43.9 against 43.0 / 42.8 mm, frames over 100 mm 3.9 / 4.2 % against 3.4 /
+        3.3 %.
         """
         found = self._lookup(scene, heading, previous=True, n=1)
         if found and not np.array_equal(scene.features_w, scene.extrema_w[:5]):
