@@ -1166,12 +1166,14 @@ def track_frames(
     """
     seq = reader.sequence
     f = reader.n_frames
+    # as every frame computes with it (float64): converted once, not once a frame
+    background = np.ascontiguousarray(seq.background_m, dtype=np.float64)
     if warm_up and f > 0:
-        tracker.warm_up(reader.read_frame(0), seq.background_m, seq.camera)
+        tracker.warm_up(reader.read_frame(0), background, seq.camera)
     outs: list[FrameOutput] = []
     name = f"tracking {seq.name}"
     for i, depth in enumerate(_frames(reader, 32)):
-        outs.append(tracker.step(depth, seq.background_m, seq.camera))
+        outs.append(tracker.step(depth, background, seq.camera))
         if i % 10 == 9 or i == f - 1:
             report(progress, name, i + 1, f)
     return outs
