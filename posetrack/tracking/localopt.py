@@ -131,7 +131,7 @@ from posetrack.tracking.voting import (
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
-__all__ = ["LocalOptParams", "LocalOptResult", "prior_weights", "refine"]
+__all__ = ["LocalOptParams", "LocalOptResult", "prior_weights", "refine", "refine_pose"]
 
 _TWIST_GROUPS = ("left_shoulder", "right_shoulder", "left_hip", "right_hip")
 _SPINE_TWISTS = ("lower_spine_twist", "upper_spine_twist")
@@ -920,6 +920,64 @@ def refine(
     return _levenberg_marquardt(th0, cloud_tree, cloud, model, prm, occlusion)
 
 
+@functools.lru_cache(maxsize=16)
+def _loop_inputs(params: LocalOptParams) -> tuple[FloatArray, FloatArray]:
+    """The cut-offs τ of the iterations and the ``settings`` of :func:`_lm_kernel`,
+    built once per parameter set (shared, never written)."""
+    prm = params
+    taus = np.array([prm.cutoff_m(it) for it in range(prm.iterations)])
+    settings = np.array(
+        [
+            prm.huber_m, prm.tangential_weight, float(prm.use_visibility), prm.facing_min_cos,
+            prm.damping, prm.damping_decrease, prm.damping_increase, prm.step_tolerance,
+            prm.data_iterations, prm.data_weight, prm.data_cutoff_m,
+        ],
+        dtype=np.float64,
+    )  # fmt: skip
+    return taus, settings
+
+
+def _run_loop(
+    th0: FloatArray,
+    grid: CloudGrid,
+    cloud: FloatArray,
+    model: SkinModel,
+    prm: LocalOptParams,
+    occlusion: OcclusionMap | None,
+) -> tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, int, int]:
+    """:func:`_lm_kernel` with the inputs of a parameter set."""
+    taus, settings = _loop_inputs(prm)
+    out: tuple[FloatArray, FloatArray, NDArray[np.bool_], FloatArray, int, int] = _lm_kernel(
+        th0, model.tables, model.vertex_dofs, model.vertex_n_dofs, cloud, grid.kernel_grid,
+        occlusion_args(occlusion), _data_samples(cloud, prm), _prior_matrix(prm), taus,
+        settings,
+    )  # fmt: skip
+    return out
+
+
+def refine_pose(
+    theta0: FloatArray,
+    grid: CloudGrid,
+    model: SkinModel,
+    params: LocalOptParams,
+    occlusion: OcclusionMap | None = None,
+) -> FloatArray:
+    """:func:`refine`'s pose alone, for a caller that refines many times a frame (the
+    tracker): the inputs are trusted (``theta0`` (42,) float64, ``grid`` over a
+    non-empty cloud, whose points are the cloud) and no statistics are gathered, which
+    saves about 60 µs of a refinement's 0.8 ms.
+
+    Returns
+    -------
+    (42,) float64
+        The refined pose, equal to ``refine(theta0, grid, grid.points, model, params,
+        occlusion).theta``.
+    """
+    th0 = np.ascontiguousarray(theta0, dtype=np.float64)
+    theta: FloatArray = _run_loop(th0, grid, grid.points, model, params, occlusion)[0]
+    return theta
+
+
 def _levenberg_marquardt(
     th0: FloatArray,
     cloud_tree: cKDTree | CloudGrid,
@@ -929,22 +987,9 @@ def _levenberg_marquardt(
     occlusion: OcclusionMap | None,
 ) -> LocalOptResult:
     """The iterations of :func:`refine` on a non-empty cloud (inputs already checked)."""
-    lam = _prior_matrix(prm)
     grid = cloud_tree if isinstance(cloud_tree, CloudGrid) else CloudGrid(cloud)
-    settings = np.array(
-        [
-            prm.huber_m, prm.tangential_weight, float(prm.use_visibility), prm.facing_min_cos,
-            prm.damping, prm.damping_decrease, prm.damping_increase, prm.step_tolerance,
-            prm.data_iterations, prm.data_weight, prm.data_cutoff_m,
-        ],
-        dtype=np.float64,
-    )  # fmt: skip
-    taus = np.array([prm.cutoff_m(it) for it in range(prm.iterations)])
-    theta, dist, vis, e, n_it, n_acc = _lm_kernel(
-        th0, model.tables, model.vertex_dofs, model.vertex_n_dofs, cloud, grid.kernel_grid,
-        occlusion_args(occlusion), _data_samples(cloud, prm), lam, taus, settings,
-    )  # fmt: skip
-    tau_end = float(taus[-1])
+    theta, dist, vis, e, n_it, n_acc = _run_loop(th0, grid, cloud, model, prm, occlusion)
+    tau_end = prm.cutoff_m(prm.iterations - 1)
     used_mask = vis & (dist <= tau_end)
     k = int(np.count_nonzero(used_mask))
     return LocalOptResult(
@@ -955,6 +1000,6 @@ def _levenberg_marquardt(
         n_correspondences=k,
         distances_m=np.where(used_mask, dist, np.inf),
         used=used_mask,
-        cost=float(_total_cost(dist, vis, tau_end, prm.huber_m, e, lam)),
+        cost=float(_total_cost(dist, vis, tau_end, prm.huber_m, e, _prior_matrix(prm))),
         empty_cloud=False,
     )

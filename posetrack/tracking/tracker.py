@@ -57,7 +57,7 @@ from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.extrema import ExtremaParams, geodesic_extrema
 from posetrack.tracking.frames import world_to_cam
 from posetrack.tracking.kinematics import SkinModel
-from posetrack.tracking.localopt import LocalOptParams, refine
+from posetrack.tracking.localopt import LocalOptParams, refine, refine_pose
 from posetrack.tracking.lookup import (
     LookupIndex,
     LookupParams,
@@ -706,7 +706,7 @@ class Tracker:
         if self.params.loop.mode == "db":
             return None
         start = self._predicted_start()
-        return self._refine_on(start, obs.tree, obs.cloud_w, self.params.localopt, obs.occlusion)
+        return self._refine_on(start, obs.tree, self.params.localopt, obs.occlusion)
 
     def _heading(
         self, cloud_w: FloatArray, theta_loc: FloatArray | None, restart: bool
@@ -915,20 +915,21 @@ class Tracker:
 
     def _refine(self, theta: FloatArray, scene: _Scene, params: LocalOptParams) -> FloatArray:
         """Local optimisation of one pose against this frame's cloud (§3.1)."""
-        return self._refine_on(theta, scene.tree, scene.cloud_w, params, scene.occlusion)
+        return self._refine_on(theta, scene.tree, params, scene.occlusion)
 
     def _refine_on(
         self,
         theta: FloatArray,
         tree: CloudGrid,
-        cloud_w: FloatArray,
         params: LocalOptParams,
         occlusion: OcclusionMap | None,
     ) -> FloatArray:
-        """:func:`~posetrack.tracking.localopt.refine`, counting the iterations spent."""
+        """The local optimisation of ``theta`` against the cloud of ``tree``
+        (:func:`~posetrack.tracking.localopt.refine_pose`), counting the iterations
+        spent."""
         self._iterations += params.iterations
         occ = occlusion if self.params.loop.refine_occlusion else None
-        return refine(theta, tree, cloud_w, self.corr_model, params, occ).theta
+        return refine_pose(theta, tree, self.corr_model, params, occ)
 
     def _vote_frame(
         self, scene: _Scene, heading: float, theta_loc: FloatArray | None, clock: _StageClock

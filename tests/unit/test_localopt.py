@@ -19,8 +19,9 @@ from posetrack.body.skeleton import (
 )
 from posetrack.errors import ConfigError
 from posetrack.tracking import localopt
+from posetrack.tracking.cloudgrid import CloudGrid
 from posetrack.tracking.kinematics import SkinModel
-from posetrack.tracking.localopt import LocalOptParams, prior_weights, refine
+from posetrack.tracking.localopt import LocalOptParams, prior_weights, refine, refine_pose
 
 
 @dataclass(frozen=True)
@@ -325,3 +326,17 @@ def test_the_prior_matrix_is_built_once_and_left_unchanged(scene: Scene) -> None
         refine(_perturbed(scene.theta_true), scene.tree, scene.cloud, scene.model, prm)
     np.testing.assert_array_equal(lam, prior_weights(prm))
     assert localopt._prior_matrix(prm) is lam
+
+
+def test_refine_pose_is_refine_without_the_statistics(scene: Scene) -> None:
+    """The tracker's lean entry point gives refine()'s pose to the bit, on a grid or a
+    kd-tree over the same cloud, for several parameter sets."""
+    grid = CloudGrid(scene.cloud)
+    params = (LocalOptParams(), LocalOptParams(iterations=14), LocalOptParams(data_weight=0.0))
+    for prm in params:
+        start = _perturbed(scene.theta_true)
+        want = refine(start, scene.tree, scene.cloud, scene.model, prm)
+        got = refine_pose(start, grid, scene.model, prm)
+        np.testing.assert_array_equal(got, want.theta)
+        np.testing.assert_array_equal(got, refine(start, grid, scene.cloud, scene.model, prm).theta)
+        assert want.n_accepted > 0 and not np.array_equal(got, start)
