@@ -366,6 +366,12 @@ _LEG_GROUPS = (
     ("left_knee", "right_knee"),
     ("left_ankle", "right_ankle"),
 )
+#: Their θ indices; the knees' and ankles', and the same with left and right exchanged.
+_LEG_DOFS = np.concatenate([np.r_[group_slice(g)] for pair in _LEG_GROUPS for g in pair])
+_KNEE_ANKLE_DOFS = np.concatenate([np.r_[group_slice(g)] for pair in _LEG_GROUPS[1:] for g in pair])
+_KNEE_ANKLE_SWAPPED = np.concatenate(
+    [np.r_[group_slice(g)] for left, right in _LEG_GROUPS[1:] for g in (right, left)]
+)
 
 
 def leg_exchanges(
@@ -406,13 +412,9 @@ def leg_exchanges(
     t = np.asarray(theta, dtype=np.float64)
     mirrored = mirror_theta(t)
     one = t.copy()
-    for pair in _LEG_GROUPS:
-        for g in pair:
-            one[group_slice(g)] = mirrored[group_slice(g)]
+    one[_LEG_DOFS] = mirrored[_LEG_DOFS]
     two = t.copy()
-    for left, right in _LEG_GROUPS[1:]:
-        sl, sr = group_slice(left), group_slice(right)
-        two[sl], two[sr] = t[sr], t[sl]
+    two[_KNEE_ANKLE_DOFS] = t[_KNEE_ANKLE_SWAPPED]
     two = np.clip(two, lower, upper)
     joints, _ = model.kinematics(t)
     left_leg, right_leg = limbs[2], limbs[3]
