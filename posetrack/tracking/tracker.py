@@ -69,7 +69,7 @@ from posetrack.tracking.lookup import (
 from posetrack.tracking.prepare import PrepParams, prepare
 from posetrack.tracking.repair import leg_exchanges, limb_table, swings, unexplained_targets
 from posetrack.tracking.viewdir import ViewDirectionFilter, ViewDirParams, wrap_angle
-from posetrack.tracking.voting import OcclusionMap, data_samples, hypothesis_terms
+from posetrack.tracking.voting import OcclusionMap, data_samples, data_to_mesh, hypothesis_terms
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -540,7 +540,8 @@ class Tracker:
         self.prev_tracked = False
         self.score_level: float | None = None
         self._iterations = 0
-        self._frame_terms: dict[bytes, tuple[float, float]] = {}  # _terms of this frame
+        # _terms of this frame: eq. 4 + eq. 5, the data term (NaN: not yet), the vertices
+        self._frame_terms: dict[bytes, tuple[float, float, FloatArray]] = {}
         limbs = limb_table(self.corr_model)
         self.limbs = limbs if params.loop.repair_legs else limbs[:2]
 
@@ -766,7 +767,7 @@ class Tracker:
     ) -> float:
         """Eq. 4 + eq. 5 of a pose, plus the data term (``vote_data_weight``; not with
         ``data=False``) and the temporal term when asked."""
-        fit, unexplained = self._terms(theta, scene)
+        fit, unexplained = self._terms(theta, scene, data=data)
         loop = self.params.loop
         sc = fit
         if data and scene.samples_w is not None and loop.vote_data_weight > 0.0:
@@ -780,17 +781,18 @@ class Tracker:
             sc += w * float(np.linalg.norm(joints - pred, axis=1).mean())
         return sc
 
-    def _terms(self, theta: FloatArray, scene: _Scene) -> tuple[float, float]:
-        """Eq. 4 + eq. 5 of a pose and its data term (NaN when off), kept for the frame:
-        a frame asks about the same pose more than once (its vote, the threshold score,
-        the database hypothesis' two lookups)."""
+    def _terms(self, theta: FloatArray, scene: _Scene, *, data: bool = True) -> tuple[float, float]:
+        """Eq. 4 + eq. 5 of a pose and, with ``data``, its data term (NaN when off or
+        not asked for), kept for the frame: a frame asks about the same pose more than
+        once (its vote, the threshold score, the database hypothesis' two lookups), and
+        some questions are answered by eq. 4 + eq. 5 alone (:meth:`_fit`)."""
         key = theta.tobytes()
         got = self._frame_terms.get(key)
+        loop = self.params.loop
+        with_data = data and scene.samples_w is not None and loop.vote_data_weight > 0.0
         if got is None:
             verts = self.all_model.skin(theta)
-            loop = self.params.loop
-            with_data = scene.samples_w is not None and loop.vote_data_weight > 0.0
-            got = hypothesis_terms(
+            fit, unexplained = hypothesis_terms(
                 verts[self.corr_ids],
                 verts,
                 scene.extrema_w,
@@ -799,8 +801,20 @@ class Tracker:
                 samples_w=scene.samples_w if with_data else None,
                 data_cutoff_m=loop.vote_data_cutoff_m,
             )
+            got = (fit, unexplained, verts)
             self._frame_terms[key] = got
-        return got
+        elif with_data and math.isnan(got[1]):
+            assert scene.samples_w is not None
+            unexplained = data_to_mesh(scene.samples_w, got[2], loop.vote_data_cutoff_m)
+            got = (got[0], unexplained, got[2])
+            self._frame_terms[key] = got
+        return got[0], got[1]
+
+    def _fit(self, theta: FloatArray, scene: _Scene) -> float:
+        """Eq. 4 + eq. 5 of a pose: a lower bound of its :meth:`_score` without the
+        temporal term (the data term is >= 0), which decides some comparisons without
+        the data term's search."""
+        return self._terms(theta, scene, data=False)[0]
 
     def _db_hypothesis(
         self, scene: _Scene, heading: float, clock: _StageClock
@@ -996,8 +1010,11 @@ class Tracker:
         )
         for start in starts:
             cand = self._refine(start, scene, self.params.localopt)
+            bound = min(best_m, score_m - loop.repair_margin_m)
+            if self._fit(cand, scene) >= bound:
+                continue  # its score is no lower
             s = self._score(cand, scene, temporal=False)
-            if s < min(best_m, score_m - loop.repair_margin_m):
+            if s < bound:
                 best, best_m = cand, s
         return best, best_m
 
@@ -1009,12 +1026,18 @@ class Tracker:
         is is refined, unless it scores more than ``swap_screen_m`` worse than ``theta``,
         and kept when it then beats ``theta`` by ``repair_margin_m``."""
         starts = leg_exchanges(self.corr_model, theta, self.limbs, self.theta_lo, self.theta_hi)
+        screen = score_m + self.params.loop.swap_screen_m
+        if min(self._fit(t, scene) for t in starts) > screen:
+            return theta, score_m  # their scores are higher still
         first = [self._score(t, scene, temporal=False) for t in starts]
-        if min(first) > score_m + self.params.loop.swap_screen_m:
+        if min(first) > screen:
             return theta, score_m  # the legs as they are explain the cloud far better
         cand = self._refine(starts[int(np.argmin(first))], scene, self.params.localopt)
+        keep = score_m - self.params.loop.repair_margin_m
+        if self._fit(cand, scene) >= keep:
+            return theta, score_m
         s = self._score(cand, scene, temporal=False)
-        if s < score_m - self.params.loop.repair_margin_m:
+        if s < keep:
             return cand, s
         return theta, score_m
 
