@@ -231,15 +231,13 @@ def test_screening_refines_few_candidates_in_full_and_still_recovers(
     seq = read_sequence(path)
     assert seq.depth_m is not None
     calls: list[int] = []
-    real = tracker_module.refine
+    real = tracker_module.refine_pose
 
-    def counting(
-        theta0: Any, tree: Any, cloud: Any, model: Any, params: Any, occlusion: Any = None
-    ) -> Any:
+    def counting(theta0: Any, grid: Any, model: Any, params: Any, occlusion: Any = None) -> Any:
         calls.append(params.iterations)
-        return real(theta0, tree, cloud, model, params, occlusion)
+        return real(theta0, grid, model, params, occlusion)
 
-    monkeypatch.setattr(tracker_module, "refine", counting)
+    monkeypatch.setattr(tracker_module, "refine_pose", counting)
     lo, hi = theta_limits()
     spent: dict[int, list[int]] = {}
     errors: dict[int, float] = {}
