@@ -79,16 +79,10 @@ class CloudGrid:
             raise ValueError("points must be finite")
         self.points = pts
         self.n = int(pts.shape[0])
-        lo = pts.min(axis=0) if self.n else np.zeros(3)
-        hi = pts.max(axis=0) if self.n else np.zeros(3)
-        h = float(cell_m)
-        while np.prod(np.floor((hi - lo) / h) + 1.0) > _MAX_CELLS:
-            h *= 2.0
-        self.cell_m = h
-        self._lo = lo.astype(np.float64)
-        self._dims = (np.floor((hi - lo) / h).astype(np.int64) + 1).astype(np.int64)
-        self._start, self._order = grid_bins(pts, self._lo, h, self._dims)
-        self._sorted = np.ascontiguousarray(pts[self._order].T)
+        h, self._lo, self._dims, self._start, self._order, self._sorted = _build_grid(
+            pts, float(cell_m), _MAX_CELLS
+        )
+        self.cell_m = float(h)
 
     @property
     def kernel_grid(self) -> GridArgs:
@@ -136,6 +130,45 @@ class CloudGrid:
         if math.isnan(bound) or bound < 0.0:
             raise ValueError(f"distance_upper_bound must be >= 0, got {bound}")
         return nearest_in_grid(q, self.kernel_grid, bound)
+
+
+@numba.njit(cache=True)
+def _build_grid(
+    pts: FloatArray, cell_m: float, max_cells: int
+) -> tuple[float, FloatArray, IntArray, IntArray, IntArray, FloatArray]:
+    """The grid of :class:`CloudGrid` (compiled: numpy's reductions along the first axis
+    of an (N, 3) array cost more than the whole sort): the cell edge (doubled while the
+    box would need more than ``max_cells`` cells), the box's low corner, the cells
+    along each axis, :func:`grid_bins`' ``start`` and ``order``, and the coordinates in
+    cell order (3, N)."""
+    n = pts.shape[0]
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    if n:
+        for c in range(3):
+            lo[c] = pts[0, c]
+            hi[c] = pts[0, c]
+        for i in range(1, n):
+            for c in range(3):
+                lo[c] = min(lo[c], pts[i, c])
+                hi[c] = max(hi[c], pts[i, c])
+    h = cell_m
+    while (
+        (math.floor((hi[0] - lo[0]) / h) + 1.0)
+        * (math.floor((hi[1] - lo[1]) / h) + 1.0)
+        * (math.floor((hi[2] - lo[2]) / h) + 1.0)
+    ) > max_cells:
+        h *= 2.0
+    dims = np.empty(3, dtype=np.int64)
+    for c in range(3):
+        dims[c] = math.floor((hi[c] - lo[c]) / h) + 1
+    start, order = grid_bins(pts, lo, h, dims)
+    xyz = np.empty((3, n))
+    for k in range(n):
+        i = order[k]
+        for c in range(3):
+            xyz[c, k] = pts[i, c]
+    return h, lo, dims, start, order, xyz
 
 
 @numba.njit(cache=True)
