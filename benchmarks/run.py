@@ -195,12 +195,20 @@ def _reference_refine_ms(path: Path, db: Any, resolution: Literal["full", "half"
     return float(np.median(times) * 1e3)
 
 
+#: Runs of the tracking benchmark's sequences per resolution (:func:`bench_track`).
+TRACK_REPEATS = 3
+
+
 def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
     """Per-stage tracking time at SR4000 full and half resolution, on one core.
 
     The database is built from train/; the sequences are the SR4000 heldout walk and
-    jumps of the standard suite (rendered here).  Also the cost of the n-th extremum,
-    incremental against restart (the paper's Fig. 3), over the walk's frames.
+    jumps of the standard suite (rendered here), each tracked :data:`TRACK_REPEATS`
+    times per resolution; a frame's stage times are those of its fastest run (the
+    tracking is deterministic, and on a shared host other work only adds time: single
+    runs of the same code measured 10.2 to 13.7 ms a frame within ten minutes).  Also
+    the cost of the n-th extremum, incremental against restart (the paper's Fig. 3),
+    over the walk's frames.
     """
     import tempfile
 
@@ -243,15 +251,26 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
                 t0 = time.perf_counter()
                 track_sequence(paths[0], db, TrackerParams.of(resolution=res_name))
                 warm = time.perf_counter() - t0
-                timing = []
+                # Tracking is deterministic: every repeat does the same work frame by
+                # frame, and a shared host's interference only adds time, so each
+                # frame's stages are taken from its fastest repeat (the first repeat
+                # alone is reported as well).
+                repeats = []
                 iters = []
-                for p in paths:
-                    r = track_sequence(p, db, TrackerParams.of(resolution=res_name))
-                    timing.append(r.timing_ms[1:][r.tracked[1:]])
-                    iters.append(r.extra["localopt_iterations"][1:][r.tracked[1:]])
-                t = np.concatenate(timing)
+                for rep in range(TRACK_REPEATS):
+                    timing = []
+                    for p in paths:
+                        r = track_sequence(p, db, TrackerParams.of(resolution=res_name))
+                        timing.append(r.timing_ms[1:][r.tracked[1:]])
+                        if rep == 0:
+                            iters.append(r.extra["localopt_iterations"][1:][r.tracked[1:]])
+                    repeats.append(np.concatenate(timing))
+                stack = np.stack(repeats)  # (repeats, frames, stages)
+                fastest = np.argmin(stack.sum(axis=2), axis=0)
+                t = stack[fastest, np.arange(stack.shape[1])]
                 it = np.concatenate(iters)
                 total = t.sum(axis=1)
+                first_total = stack[0].sum(axis=1)
                 rows.append(
                     {
                         "resolution": res_name,
@@ -268,6 +287,12 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
                             "median_ms": float(np.median(total)),
                             "p95_ms": float(np.percentile(total, 95)),
                             "mean_ms": float(np.mean(total)),
+                        },
+                        "repeats": TRACK_REPEATS,
+                        "timing": "per frame, the fastest of the repeats",
+                        "first_repeat_total": {
+                            "median_ms": float(np.median(first_total)),
+                            "mean_ms": float(np.mean(first_total)),
                         },
                         "first_run_s_incl_setup": warm,
                         # the work done, independent of the machine's speed
