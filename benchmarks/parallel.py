@@ -3,13 +3,15 @@
 Writes ``results/bench/parallel.json``:
 
 - the wall time of ``posetrack track`` over the standard suite with ``--jobs 1`` and with
-  ``--jobs 2``, in the same run, and their ratio (target >= 1.6 on a 2-core machine);
+  ``--jobs 2``, in the same run, and their ratio (target >= 1.6 on a 2-core machine),
+  each the fastest of :data:`WALL_REPEATS` runs made alternately;
 - a sweep's throughput (``posetrack sweep``, 2 x 2 grid on the quick suite, ``--jobs 2``),
   in tracked sequences per minute;
 - a fresh process' cost of its first tracked frame (numba's on-disk cache loaded, not
   compiled: target < 1 s), as a Dask worker pays it;
-- Kinect-resolution (640 x 480) tracking time per frame, median on one core (target
-  <= 12 ms), and the sensor effects' time per frame at 640 x 480 (target <= 6 ms).
+- Kinect-resolution (640 x 480) tracking time per frame, median on one core, each
+  frame's time from the fastest of :data:`WALL_REPEATS` runs (target <= 12 ms), and the
+  sensor effects' time per frame at 640 x 480, median of 30 calls (target <= 6 ms).
 
 Run ``python benchmarks/parallel.py --help``.
 """
@@ -31,6 +33,10 @@ from posetrack.paths import cmu_root
 from posetrack.provenance import git_revision
 
 POSETRACK = str(Path(sys.executable).with_name("posetrack"))
+
+#: Runs of each timed tracking job; the fastest counts (the work is deterministic, and on
+#: a shared host other work only adds time).
+WALL_REPEATS = 2
 
 FIRST_FRAME = """
 import sys, time
@@ -86,10 +92,13 @@ def bench_kinect(seq_path: Path, db_path: Path) -> dict[str, Any]:
     os.sched_setaffinity(0, {min(old)})
     try:
         track_sequence(seq_path, db, TrackerParams())  # compile, index
-        res = track_sequence(seq_path, db, TrackerParams())
+        runs = [track_sequence(seq_path, db, TrackerParams()) for _ in range(WALL_REPEATS)]
     finally:
         os.sched_setaffinity(0, old)
-    t = res.timing_ms[1:][res.tracked[1:]]
+    res = runs[0]
+    # the same work in every run: each frame's stages from its fastest run
+    stack = np.stack([r.timing_ms[1:][r.tracked[1:]] for r in runs])
+    t = stack[np.argmin(stack.sum(axis=2), axis=0), np.arange(stack.shape[1])]
     seq = read_sequence(seq_path)
     assert seq.depth_m is not None
     clean = np.where(seq.depth_m[len(seq.depth_m) // 2] > 0, seq.depth_m[len(seq.depth_m) // 2], 0)
@@ -102,11 +111,15 @@ def bench_kinect(seq_path: Path, db_path: Path) -> dict[str, Any]:
         "frames": int(t.shape[0]),
         "median_points": float(np.median(res.extra["n_points"])),
         "track_median_ms": float(np.median(t.sum(axis=1))),
+        "track_first_run_median_ms": float(np.median(stack[0].sum(axis=1))),
+        "track_timing": f"per frame, the fastest of {WALL_REPEATS} runs",
         "track_stage_median_ms": {
             s: float(np.median(t[:, i]))
             for i, s in enumerate(("prep", "local_opt", "extrema", "lookup", "voting"))
         },
         "sensor_median_ms": float(np.median(sensor_ms)),
+        "sensor_fastest_ms": float(np.min(sensor_ms)),
+        "sensor_quartile_ms": float(np.percentile(sensor_ms, 25)),
     }
 
 
@@ -137,10 +150,16 @@ def main(argv: list[str] | None = None) -> int:
         if not quick.exists():
             _run(["synth", "--suite", "quick", "--out", str(quick), "-q"], env)
         n_seq = len(list(suite.glob("*.h5")))
-        serial_s = _run(["track", str(suite), "--db", str(db), "--out", str(work / "t1"),
-                         "--overwrite", "-q"], env)  # fmt: skip
-        jobs2_s = _run(["track", str(suite), "--db", str(db), "--out", str(work / "t2"),
-                        "--overwrite", "--jobs", "2", "-q"], env)  # fmt: skip
+        # alternately, each the fastest of WALL_REPEATS runs (a shared host only adds time)
+        serial_runs: list[float] = []
+        jobs2_runs: list[float] = []
+        for _ in range(WALL_REPEATS):
+            serial_runs.append(_run(["track", str(suite), "--db", str(db), "--out",
+                                     str(work / "t1"), "--overwrite", "-q"], env))  # fmt: skip
+            jobs2_runs.append(_run(["track", str(suite), "--db", str(db), "--out",
+                                    str(work / "t2"), "--overwrite", "--jobs", "2", "-q"],
+                                   env))  # fmt: skip
+        serial_s, jobs2_s = min(serial_runs), min(jobs2_runs)
         grid = work / "grid.toml"
         grid.write_text('"localopt.iterations" = [4, 6]\nmodes = ["hybrid", "db"]\n')
         sweep_dir = work / "sweep"
@@ -164,6 +183,8 @@ def main(argv: list[str] | None = None) -> int:
             "sequences": n_seq,
             "jobs1_wall_s": serial_s,
             "jobs2_wall_s": jobs2_s,
+            "runs": {"jobs1_wall_s": serial_runs, "jobs2_wall_s": jobs2_runs},
+            "timing": "the fastest of the runs, jobs 1 and jobs 2 alternately",
             "speedup": serial_s / jobs2_s,
             "target_speedup": 1.6,
             "met": bool(serial_s / jobs2_s >= 1.6),

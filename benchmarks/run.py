@@ -37,6 +37,21 @@ def _machine() -> dict[str, Any]:
     }
 
 
+def _host_probe_ms() -> float:
+    """A yardstick of the host's speed that no posetrack code changes: the median of five
+    sorts of the same million random doubles, ms (on a shared host it moves with the
+    other tenants' load, as the tracking times do)."""
+    import numpy as np
+
+    a = np.random.default_rng(0).random(1_000_000)
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        np.sort(a)
+        times.append((time.perf_counter() - t0) * 1e3)
+    return float(np.median(times))
+
+
 def _write(out_dir: Path, name: str, data: dict[str, Any]) -> Path:
     from posetrack.io.atomic import write_text_atomic
 
@@ -302,6 +317,7 @@ def bench_track(cmu: Path, out_dir: Path) -> dict[str, Any]:
                             "p95": float(np.percentile(it, 95)),
                         },
                         "reference_refine_ms": _reference_refine_ms(paths[0], db, res_name),
+                        "host_probe_ms": _host_probe_ms(),
                     }
                 )
             seq = read_sequence(paths[0])
