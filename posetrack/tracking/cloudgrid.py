@@ -39,8 +39,10 @@ __all__ = [
     "DEFAULT_CELL_M",
     "CloudGrid",
     "GridArgs",
+    "bounding_box",
     "grid_bins",
     "nearest_in_grid",
+    "nearest_of",
     "nearest_point",
 ]
 
@@ -133,25 +135,33 @@ class CloudGrid:
 
 
 @numba.njit(cache=True)
+def bounding_box(pts: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The smallest and largest coordinate of points (N, 3) along each axis, (3,) each
+    (zeros for no points): compiled, since numpy's reductions along the first axis of
+    an (N, 3) array cost more than the grid's whole sort."""
+    lo = np.zeros(3)
+    hi = np.zeros(3)
+    if pts.shape[0]:
+        for c in range(3):
+            lo[c] = pts[0, c]
+            hi[c] = pts[0, c]
+        for i in range(1, pts.shape[0]):
+            for c in range(3):
+                lo[c] = min(lo[c], pts[i, c])
+                hi[c] = max(hi[c], pts[i, c])
+    return lo, hi
+
+
+@numba.njit(cache=True)
 def _build_grid(
     pts: FloatArray, cell_m: float, max_cells: int
 ) -> tuple[float, FloatArray, IntArray, IntArray, IntArray, FloatArray]:
-    """The grid of :class:`CloudGrid` (compiled: numpy's reductions along the first axis
-    of an (N, 3) array cost more than the whole sort): the cell edge (doubled while the
+    """The grid of :class:`CloudGrid`, compiled: the cell edge (doubled while the
     box would need more than ``max_cells`` cells), the box's low corner, the cells
     along each axis, :func:`grid_bins`' ``start`` and ``order``, and the coordinates in
     cell order (3, N)."""
     n = pts.shape[0]
-    lo = np.zeros(3)
-    hi = np.zeros(3)
-    if n:
-        for c in range(3):
-            lo[c] = pts[0, c]
-            hi[c] = pts[0, c]
-        for i in range(1, n):
-            for c in range(3):
-                lo[c] = min(lo[c], pts[i, c])
-                hi[c] = max(hi[c], pts[i, c])
+    lo, hi = bounding_box(pts)
     h = cell_m
     while (
         (math.floor((hi[0] - lo[0]) / h) + 1.0)
@@ -206,7 +216,18 @@ def grid_bins(
 @numba.njit(cache=True)
 def nearest_in_grid(q: FloatArray, grid: GridArgs, bound: float) -> tuple[FloatArray, IntArray]:
     """The kernel of :meth:`CloudGrid.query`: the nearest point of the grid to each of
-    ``q`` (m, 3) nearer than ``bound`` (:func:`nearest_point` for each)."""
+    ``q`` (m, 3) nearer than ``bound`` (:func:`nearest_of` for all of them)."""
+    return nearest_of(q, np.ones(q.shape[0], dtype=np.bool_), grid, bound)
+
+
+@numba.njit(cache=True)
+def nearest_of(
+    q: FloatArray, which: NDArray[np.bool_], grid: GridArgs, bound: float
+) -> tuple[FloatArray, IntArray]:
+    """The nearest point of the grid to each of the query points (m, 3) that ``which``
+    (m,) selects, nearer than ``bound`` (:func:`nearest_point` for each): distances (m,)
+    (``inf`` where there is none and for the points not asked about) and indices (m,)
+    (the grid's size N there)."""
     m = q.shape[0]
     n = grid[0].shape[0]
     dist = np.full(m, np.inf)
@@ -215,10 +236,11 @@ def nearest_in_grid(q: FloatArray, grid: GridArgs, bound: float) -> tuple[FloatA
         return dist, idx
     b2 = bound * bound if bound < np.inf else np.inf
     for p in range(m):
-        best, best_i = nearest_point(q[p, 0], q[p, 1], q[p, 2], grid, b2)
-        if best_i < n:
-            dist[p] = math.sqrt(best)
-            idx[p] = best_i
+        if which[p]:
+            best, best_i = nearest_point(q[p, 0], q[p, 1], q[p, 2], grid, b2)
+            if best_i < n:
+                dist[p] = math.sqrt(best)
+                idx[p] = best_i
     return dist, idx
 
 

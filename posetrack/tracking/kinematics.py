@@ -758,61 +758,6 @@ def _skin_kernel(
 
 
 @numba.njit(cache=True)
-def _jacobian_kernel(
-    rot: FloatArray,
-    trans: FloatArray,
-    axes: FloatArray,
-    piv: FloatArray,
-    rest: FloatArray,
-    rest_normals: FloatArray,
-    bone_ids: IntArray,
-    bone_weights: FloatArray,
-    dominant: IntArray,
-    bone_dofs: IntArray,
-    bone_n_dofs: IntArray,
-    n_dof: int,
-) -> tuple[FloatArray, FloatArray]:
-    """Jacobian (n, 3, D) of the skinned vertices and their posed normals (n, 3)."""
-    n, nk = bone_ids.shape
-    jac = np.zeros((n, 3, n_dof))
-    normals = np.empty((n, 3))
-    for i in range(n):
-        for c in range(3):
-            jac[i, c, c] = 1.0
-        for k in range(nk):
-            w = bone_weights[i, k]
-            if w == 0.0:
-                continue
-            b = bone_ids[i, k]
-            # this bone's rigid image of the rest vertex
-            x0 = rot[b, 0, 0] * rest[i, 0] + rot[b, 0, 1] * rest[i, 1] + rot[b, 0, 2] * rest[i, 2]
-            x1 = rot[b, 1, 0] * rest[i, 0] + rot[b, 1, 1] * rest[i, 1] + rot[b, 1, 2] * rest[i, 2]
-            x2 = rot[b, 2, 0] * rest[i, 0] + rot[b, 2, 1] * rest[i, 1] + rot[b, 2, 2] * rest[i, 2]
-            x0 += trans[b, 0]
-            x1 += trans[b, 1]
-            x2 += trans[b, 2]
-            for m in range(bone_n_dofs[b]):
-                d = bone_dofs[b, m]
-                d0 = x0 - piv[d, 0]
-                d1 = x1 - piv[d, 1]
-                d2 = x2 - piv[d, 2]
-                a0 = axes[d, 0]
-                a1 = axes[d, 1]
-                a2 = axes[d, 2]
-                jac[i, 0, d] += w * (a1 * d2 - a2 * d1)
-                jac[i, 1, d] += w * (a2 * d0 - a0 * d2)
-                jac[i, 2, d] += w * (a0 * d1 - a1 * d0)
-        b = dominant[i]
-        for r in range(3):
-            normals[i, r] = (
-                rot[b, r, 0] * rest_normals[i, 0]
-                + rot[b, r, 1] * rest_normals[i, 1]
-                + rot[b, r, 2] * rest_normals[i, 2]
-            )
-    return jac, normals
-
-
-@numba.njit(cache=True)
 def _apply_update_kernel(
     theta: FloatArray,
     delta: FloatArray,
@@ -875,19 +820,19 @@ def skin_jacobian_kernel(
     theta: FloatArray, tables: KinematicTables
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """:meth:`SkinModel.skin_jacobian` as a kernel on :attr:`SkinModel.tables`:
-    vertices (n, 3), posed normals (n, 3) and the Jacobian (n, 3, D)."""
-    (offsets, parents, joint_group, group_kind, group_start, group_size, group_axes,
-     rest_pivots, rest, rest_normals, bone_ids, bone_weights, dominant, bone_dofs,
-     bone_n_dofs) = tables[:15]  # fmt: skip
-    j, r, ax, pv = _kinematics_kernel(
-        theta, offsets, parents, joint_group, group_kind, group_start, group_size, group_axes
-    )
-    t = _bone_transforms(j, r, parents, rest_pivots)
-    verts = _skin_kernel(r, t, rest, bone_ids, bone_weights)
-    jac, normals = _jacobian_kernel(
-        r, t, ax, pv, rest, rest_normals, bone_ids, bone_weights, dominant, bone_dofs,
-        bone_n_dofs, theta.shape[0],
-    )  # fmt: skip
+    vertices (n, 3), posed normals (n, 3) and the Jacobian (n, 3, D), the dense form of
+    :func:`compact_jacobian_kernel` (zero where a DOF does not move a vertex)."""
+    verts, normals, frames = pose_kernel(theta, tables)
+    compact = compact_jacobian_kernel(frames, tables)
+    vertex_dofs = tables[18]
+    n = verts.shape[0]
+    jac = np.zeros((n, 3, theta.shape[0]))
+    for i in range(n):
+        for a in range(vertex_dofs.shape[1]):
+            d = vertex_dofs[i, a]
+            if d >= 0:
+                for c in range(3):
+                    jac[i, c, d] = compact[i, c, a]
     return verts, normals, jac
 
 
@@ -933,9 +878,9 @@ def skin_rotations_kernel(
 def pose_kernel(
     theta: FloatArray, tables: KinematicTables
 ) -> tuple[FloatArray, FloatArray, SegmentFrames]:
-    """Skinned vertices (n, 3) and posed normals (n, 3) of one pose, as
-    :func:`skin_jacobian_kernel` gives them, and the segment frames ``(rot, trans,
-    axes, pivots)`` :func:`compact_jacobian_kernel` needs for the Jacobian."""
+    """Skinned vertices (n, 3) and posed normals (n, 3) of one pose (each rest normal
+    turned by its vertex's dominant bone), and the segment frames ``(rot, trans, axes,
+    pivots)`` :func:`compact_jacobian_kernel` needs for the Jacobian."""
     (offsets, parents, joint_group, group_kind, group_start, group_size, group_axes,
      rest_pivots, rest, rest_normals, bone_ids, bone_weights, dominant) = tables[:13]  # fmt: skip
     j, r, ax, pv = _kinematics_kernel(
@@ -961,10 +906,11 @@ def compact_jacobian_kernel(
     frames: SegmentFrames,
     tables: KinematicTables,
 ) -> FloatArray:
-    """The Jacobian of :func:`skin_jacobian_kernel` in compact columns, (n, 3, M):
-    column ``a`` of vertex ``i`` is DOF ``vertex_dofs[i, a]`` (the others of a vertex
-    are zero), summed in the same order, so the values are the same to the bit.
-    ``frames`` as :func:`pose_kernel` returns them."""
+    """The Jacobian ``d vertices / d δ`` of one pose in compact columns, (n, 3, M):
+    column ``a`` of vertex ``i`` is DOF ``vertex_dofs[i, a]`` (the other DOFs do not
+    move the vertex); the first three columns are the root translation.  ``frames`` as
+    :func:`pose_kernel` returns them.  Each rotational column is the skinning-weighted
+    sum over the vertex's bones of ``axis × (bone's image of the vertex − pivot)``."""
     rot, trans, axes, piv = frames
     rest, bone_ids, bone_weights = tables[8], tables[10], tables[11]
     bone_n_dofs, slots, vertex_dofs = tables[14], tables[17], tables[18]

@@ -111,7 +111,7 @@ from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import DOF_GROUPS, N_DOF, REST_DIRECTIONS, group_slice
 from posetrack.errors import ConfigError
-from posetrack.tracking.cloudgrid import CloudGrid, GridArgs, nearest_point
+from posetrack.tracking.cloudgrid import CloudGrid, GridArgs, nearest_of
 from posetrack.tracking.kinematics import (
     KinematicTables,
     SkinModel,
@@ -694,31 +694,6 @@ def _used_vertices(
 
 
 @numba.njit(cache=True)
-def _nearest_cloud(
-    verts: FloatArray,
-    which: NDArray[np.bool_],
-    grid: GridArgs,
-    tau: float,
-) -> tuple[FloatArray, IntArray]:
-    """Nearest cloud point (grid of a :class:`~posetrack.tracking.cloudgrid.CloudGrid`,
-    :data:`~posetrack.tracking.cloudgrid.GridArgs`) of the vertices in ``which`` within
-    ``tau``: distances (n,) (``inf`` beyond ``tau`` and for vertices not asked) and
-    indices (n,) (the cloud's size N where there is none)."""
-    n_pts = grid[0].shape[0]
-    n = verts.shape[0]
-    dist = np.full(n, np.inf)
-    idx = np.full(n, n_pts, dtype=np.int64)
-    b2 = tau * tau if tau < np.inf else np.inf
-    for i in range(n):
-        if which[i]:
-            best, best_i = nearest_point(verts[i, 0], verts[i, 1], verts[i, 2], grid, b2)
-            if best_i < n_pts:
-                dist[i] = math.sqrt(best)
-                idx[i] = best_i
-    return dist, idx
-
-
-@numba.njit(cache=True)
 def _data_to_model(
     samples: FloatArray, verts: FloatArray, vis: NDArray[np.bool_], cutoff: float,
     huber: float, weight: float,
@@ -765,7 +740,7 @@ def _lm_kernel(
     stale = True  # the Jacobian is computed when an iteration needs it
     n_dof = th0.shape[0]
     vis = _used_vertices(verts, normals, min_cos, vis_on, occ)
-    dist, idx = _nearest_cloud(verts, vis, grid, taus[0])
+    dist, idx = nearest_of(verts, vis, grid, taus[0])
     e = np.zeros(n_dof)
     n_it = 0
     n_acc = 0
@@ -798,7 +773,7 @@ def _lm_kernel(
         c_verts, c_normals, c_frames = pose_kernel(cand, tables)
         c_vis = _used_vertices(c_verts, c_normals, min_cos, vis_on, occ)
         # the candidate's cost uses the current mask; its own mask is needed if accepted
-        c_dist, c_idx = _nearest_cloud(c_verts, vis | c_vis, grid, tau)
+        c_dist, c_idx = nearest_of(c_verts, vis | c_vis, grid, tau)
         c_e = difference_kernel(cand, th0, tables)
         c_cost = _total_cost(c_dist, vis, tau, huber, c_e, lam)
         if d2m:

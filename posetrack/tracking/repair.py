@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from posetrack.body.mirror import mirror_theta
 from posetrack.body.rotations import shortest_arc
 from posetrack.body.skeleton import DOF_GROUPS, JOINT_INDEX, N_DOF, group_slice
-from posetrack.tracking.cloudgrid import grid_bins
+from posetrack.tracking.cloudgrid import bounding_box, grid_bins
 from posetrack.tracking.kinematics import SkinModel
 from posetrack.tracking.voting import nearest_vertex_distances
 
@@ -207,12 +207,7 @@ def linked_components(points: FloatArray, link_m: float) -> NDArray[np.int64]:
     labels = np.full(n, -1, dtype=np.int64)
     if n == 0:
         return labels
-    lo = points[0].copy()
-    hi = points[0].copy()
-    for i in range(n):
-        for c in range(3):
-            lo[c] = min(lo[c], points[i, c])
-            hi[c] = max(hi[c], points[i, c])
+    lo, hi = bounding_box(points)
     h = link_m
     for c in range(3):  # at most 64 cells along an axis
         h = max(h, (hi[c] - lo[c]) / 63.0)
@@ -259,12 +254,7 @@ def linked_components(points: FloatArray, link_m: float) -> NDArray[np.int64]:
 def _far_from(points: FloatArray, verts: FloatArray, radius: float) -> NDArray[np.bool_]:
     """Which points have no vertex within ``radius``: a uniform grid of cell ``radius``
     over the vertices, each point tested against the 27 cells around its own."""
-    lo = verts[0].copy()
-    hi = verts[0].copy()
-    for i in range(verts.shape[0]):
-        for c in range(3):
-            lo[c] = min(lo[c], verts[i, c])
-            hi[c] = max(hi[c], verts[i, c])
+    lo, hi = bounding_box(verts)
     dims = np.empty(3, dtype=np.int64)
     for c in range(3):
         dims[c] = int((hi[c] - lo[c]) / radius) + 1

@@ -35,6 +35,7 @@ from scipy.spatial import cKDTree
 from posetrack.tracking.cloudgrid import (
     CloudGrid,
     GridArgs,
+    bounding_box,
     grid_bins,
     nearest_point,
 )
@@ -282,15 +283,7 @@ def _capped_nearest_mean(points: FloatArray, verts: FloatArray, cutoff: float) -
         return 0.0
     if n == 0:
         return cutoff
-    lo = np.empty(3)
-    hi = np.empty(3)
-    for a in range(3):
-        lo[a] = verts[0, a]
-        hi[a] = verts[0, a]
-    for i in range(1, n):
-        for a in range(3):
-            lo[a] = min(lo[a], verts[i, a])
-            hi[a] = max(hi[a], verts[i, a])
+    lo, hi = bounding_box(verts)
     h = cutoff
     for a in range(3):
         h = max(h, (hi[a] - lo[a]) / (_GRID_CELLS - 1))

@@ -112,27 +112,33 @@ def test_jacobian_structure_by_hand(body: tuple[Skeleton, BodyMesh, SkinModel]) 
     assert np.all(jac[left_hand, :, knee] == 0.0)
 
 
-def test_compact_jacobian_holds_the_dense_columns_to_the_bit(
+def test_compact_jacobian_leaves_out_only_dofs_that_do_not_move_the_vertex(
     body: tuple[Skeleton, BodyMesh, SkinModel],
 ) -> None:
-    """pose_kernel + compact_jacobian_kernel (the local optimisation's) give the
-    vertices, normals and Jacobian of skin_jacobian, column a of vertex i being DOF
-    vertex_dofs[i, a], and every other DOF's column of the vertex is zero."""
-    _, _, model = body
-    for th in _random_theta(np.random.default_rng(7), 6):
-        v, n, jac = model.skin_jacobian(th)
-        cv, cn, frames = pose_kernel(th, model.tables)
+    """The local optimisation's compact Jacobian (pose_kernel + compact_jacobian_kernel):
+    its columns are the finite-difference derivatives of the DOFs of vertex_dofs, and
+    every DOF left out moves the vertex by nothing; pose_kernel's vertices are skin's."""
+    sk, mesh, model = body
+    h = 1e-6
+    for th in _random_theta(np.random.default_rng(7), 3, shrink=0.8):
+        verts, _, frames = pose_kernel(th, model.tables)
         compact = compact_jacobian_kernel(frames, model.tables)
-        np.testing.assert_array_equal(cv, v)
-        np.testing.assert_array_equal(cn, n)
-        assert compact.shape == (v.shape[0], 3, model.vertex_dofs.shape[1])
-        for i in range(v.shape[0]):
+        np.testing.assert_array_equal(verts, model.skin(th))
+        assert compact.shape == (verts.shape[0], 3, model.vertex_dofs.shape[1])
+        fd = np.empty((verts.shape[0], 3, N_DOF))
+        for k in range(N_DOF):
+            step = np.zeros((2, N_DOF))
+            step[0, k], step[1, k] = h, -h
+            moved = ref_apply_update(np.stack([th, th]), step)
+            v = skin(moved, sk, mesh, vertex_ids=model.vertex_ids)
+            fd[:, :, k] = (v[0] - v[1]) / (2 * h)
+        for i in range(verts.shape[0]):
             m = model.vertex_n_dofs[i]
             cols = model.vertex_dofs[i, :m]
-            np.testing.assert_array_equal(compact[i, :, :m], jac[i][:, cols])
+            np.testing.assert_allclose(compact[i, :, :m], fd[i][:, cols], rtol=0, atol=5e-5)
             rest = np.setdiff1d(np.arange(N_DOF), cols)
-            assert np.all(jac[i][:, rest] == 0.0)
-        assert np.abs(jac).max() > 0.5  # not a trivially zero comparison
+            assert np.abs(fd[i][:, rest]).max(initial=0.0) < 1e-9
+        assert np.abs(compact).max() > 0.5  # not a trivially zero comparison
 
 
 def test_apply_update_equals_reference(body: tuple[Skeleton, BodyMesh, SkinModel]) -> None:
