@@ -80,20 +80,29 @@ def test_rest_pose_gives_rest_mesh_for_another_shape() -> None:
     )
 
 
-def test_jacobian_equals_central_differences(body: tuple[Skeleton, BodyMesh, SkinModel]) -> None:
+def _finite_differences(
+    th: np.ndarray, body: tuple[Skeleton, BodyMesh, SkinModel], h: float
+) -> np.ndarray:
+    """Central differences (n, 3, 42) of the model's skinned vertices along the update
+    parameters (the reference apply_update and skin)."""
     sk, mesh, model = body
+    fd = np.empty((model.n_vertices, 3, N_DOF))
+    for k in range(N_DOF):
+        step = np.zeros((2, N_DOF))
+        step[0, k], step[1, k] = h, -h
+        moved = ref_apply_update(np.stack([th, th]), step)
+        v = skin(moved, sk, mesh, vertex_ids=model.vertex_ids)
+        fd[:, :, k] = (v[0] - v[1]) / (2 * h)
+    return fd
+
+
+def test_jacobian_equals_central_differences(body: tuple[Skeleton, BodyMesh, SkinModel]) -> None:
+    model = body[2]
     h = 1e-6
     # well inside the limits, so that the clipping of apply_update does not interfere
     for th in _random_theta(np.random.default_rng(2), 4, shrink=0.8):
         _, _, jac = model.skin_jacobian(th)
-        fd = np.empty_like(jac)
-        for k in range(N_DOF):
-            step = np.zeros((2, N_DOF))
-            step[0, k], step[1, k] = h, -h
-            moved = ref_apply_update(np.stack([th, th]), step)
-            v = skin(moved, sk, mesh, vertex_ids=model.vertex_ids)
-            fd[:, :, k] = (v[0] - v[1]) / (2 * h)
-        np.testing.assert_allclose(jac, fd, rtol=0, atol=1e-5)
+        np.testing.assert_allclose(jac, _finite_differences(th, body, h), rtol=0, atol=1e-5)
 
 
 def test_jacobian_structure_by_hand(body: tuple[Skeleton, BodyMesh, SkinModel]) -> None:
@@ -118,20 +127,14 @@ def test_compact_jacobian_leaves_out_only_dofs_that_do_not_move_the_vertex(
     """The local optimisation's compact Jacobian (pose_kernel + compact_jacobian_kernel):
     its columns are the finite-difference derivatives of the DOFs of vertex_dofs, and
     every DOF left out moves the vertex by nothing; pose_kernel's vertices are skin's."""
-    sk, mesh, model = body
+    model = body[2]
     h = 1e-6
     for th in _random_theta(np.random.default_rng(7), 3, shrink=0.8):
         verts, _, frames = pose_kernel(th, model.tables)
         compact = compact_jacobian_kernel(frames, model.tables)
         np.testing.assert_array_equal(verts, model.skin(th))
         assert compact.shape == (verts.shape[0], 3, model.vertex_dofs.shape[1])
-        fd = np.empty((verts.shape[0], 3, N_DOF))
-        for k in range(N_DOF):
-            step = np.zeros((2, N_DOF))
-            step[0, k], step[1, k] = h, -h
-            moved = ref_apply_update(np.stack([th, th]), step)
-            v = skin(moved, sk, mesh, vertex_ids=model.vertex_ids)
-            fd[:, :, k] = (v[0] - v[1]) / (2 * h)
+        fd = _finite_differences(th, body, h)
         for i in range(verts.shape[0]):
             m = model.vertex_n_dofs[i]
             cols = model.vertex_dofs[i, :m]
