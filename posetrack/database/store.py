@@ -8,12 +8,11 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import h5py
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from posetrack.body.skeleton import (
     END_EFFECTORS,
@@ -41,6 +40,9 @@ from posetrack.io.schema import (
 )
 from posetrack.io.sequence import body_mesh_vertex_count, body_shape_from_json
 from posetrack.provenance import to_json
+
+if TYPE_CHECKING:  # scipy.spatial costs 0.3 s to import; the tracker needs no kd-tree
+    from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 
@@ -146,6 +148,8 @@ class PoseDatabase:
     def tree(self) -> cKDTree:
         """kd-tree on :attr:`features_m` (built on first use)."""
         if not self._tree:
+            from scipy.spatial import cKDTree  # here: its import costs 0.3 s
+
             self._tree.append(cKDTree(self.features_m))
         return self._tree[0]
 

@@ -36,7 +36,6 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 
 from posetrack.body.mesh import BodyMesh, build_mesh
 from posetrack.body.rotations import roty
@@ -389,8 +388,9 @@ def select_features(
     body is geodesically close to the centre, so the shoulders or the knees come before
     it, though it is among the first 20.  Here each predicted end effector takes the
     extremum nearest to it when that is within ``gate_m`` (one to one, least total
-    distance: :func:`scipy.optimize.linear_sum_assignment`); the end effectors without
-    one take the earliest extrema not taken, so a gate of 0 gives the first five.
+    distance: :func:`_assigned_rows`, the rows
+    :func:`scipy.optimize.linear_sum_assignment` gives); the end effectors without one
+    take the earliest extrema not taken, so a gate of 0 gives the first five.
 
     Parameters
     ----------
@@ -426,8 +426,47 @@ def select_features(
     # so that the unmatched ones take the earliest extrema left
     far = 5.0 * gate_m + 1.0 + 1e-3 * np.arange(e.shape[0], dtype=np.float64)[:, None]
     cost = np.where(d <= gate_m, d, far)
-    rows, _ = linear_sum_assignment(cost)
-    return np.sort(rows.astype(np.int64))
+    return _assigned_rows(np.ascontiguousarray(cost))
+
+
+@numba.njit(cache=True)
+def _assigned_rows(cost: FloatArray) -> IntArray:
+    """The rows (increasing) of a least-cost assignment of every column of ``cost``
+    (K, C), K >= C, C <= 10, to a row of its own: dynamic programming over the rows,
+    the state being the set of columns assigned so far (2**C states).  The assignment
+    problem of :func:`select_features` is 20 × 5 at most; this replaces
+    ``scipy.optimize.linear_sum_assignment``, whose import costs a fresh process half a
+    second, and gives its rows wherever the least cost is unique."""
+    k, c = cost.shape
+    full = (1 << c) - 1
+    dp = np.full((k + 1, full + 1), np.inf)
+    dp[0, 0] = 0.0
+    for i in range(k):
+        for mask in range(full + 1):
+            base = dp[i, mask]
+            if base == np.inf:
+                continue
+            if base < dp[i + 1, mask]:  # row i left out
+                dp[i + 1, mask] = base
+            for j in range(c):
+                if mask & (1 << j) == 0:
+                    nxt = mask | (1 << j)
+                    v = base + cost[i, j]
+                    if v < dp[i + 1, nxt]:
+                        dp[i + 1, nxt] = v
+    rows = np.empty(c, dtype=np.int64)
+    n = c
+    mask = full
+    for i in range(k - 1, -1, -1):  # back from the full set: which rows took a column
+        if dp[i, mask] == dp[i + 1, mask]:
+            continue  # row i left out reaches the same cost
+        for j in range(c):
+            if mask & (1 << j) and dp[i, mask ^ (1 << j)] + cost[i, j] == dp[i + 1, mask]:
+                n -= 1
+                rows[n] = i
+                mask ^= 1 << j
+                break
+    return rows
 
 
 def _permutations(

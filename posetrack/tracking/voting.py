@@ -26,11 +26,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 
 from posetrack.tracking.cloudgrid import (
     CloudGrid,
@@ -41,6 +41,9 @@ from posetrack.tracking.cloudgrid import (
 )
 from posetrack.tracking.prepare import PreparedFrame
 from posetrack.tracking.sums import pairwise_sum
+
+if TYPE_CHECKING:  # scipy.spatial costs 0.3 s to import; the tracker needs no kd-tree
+    from scipy.spatial import cKDTree
 
 FloatArray = NDArray[np.float64]
 

@@ -10,6 +10,9 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.optimize import linear_sum_assignment
 
 from posetrack.body.skeleton import N_DOF
 from posetrack.database.store import PoseDatabase
@@ -17,7 +20,7 @@ from posetrack.errors import ConfigError, ResultError
 from posetrack.evaluation.metrics import lookup_features
 from posetrack.io.result import STAGES, TrackResult, read_result, write_result
 from posetrack.io.sequence import Sequence, write_sequence
-from posetrack.tracking.lookup import select_features
+from posetrack.tracking.lookup import _assigned_rows, select_features
 from posetrack.tracking.tracker import (
     Tracker,
     TrackerLoopParams,
@@ -198,3 +201,31 @@ def test_track_results_record_the_feature_index(
     assert idx.shape == (seq.n_frames, 5) and idx.dtype == np.int64
     assert ((idx >= 0) & (idx < res.extrema_cam.shape[1])).all()
     assert (np.diff(idx, axis=1) > 0).all()
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    k=st.integers(5, 20),
+    gate=st.floats(0.0, 0.6),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_the_assignment_gives_scipys_rows(k: int, gate: float, seed: int) -> None:
+    """select_features' own assignment against scipy's, on extrema scattered about the
+    predictions (some within the gate, some not)."""
+    rng = np.random.default_rng(seed)
+    pred = rng.normal(scale=0.5, size=(5, 3))
+    ext = pred[rng.integers(0, 5, k)] + rng.normal(scale=0.2, size=(k, 3))
+    d = np.linalg.norm(ext[:, None, :] - pred[None, :, :], axis=-1)
+    far = 5.0 * gate + 1.0 + 1e-3 * np.arange(k, dtype=np.float64)[:, None]
+    cost = np.where(d <= gate, d, far)
+    rows, _ = linear_sum_assignment(cost)
+    got = _assigned_rows(np.ascontiguousarray(cost))
+    assert got.tolist() == sorted(rows.tolist())
+    assert select_features(ext, pred, gate).tolist() == sorted(rows.tolist())
+
+
+def test_the_assignment_by_hand() -> None:
+    # the cheapest one-to-one choice is not the greedy one: column 0 must yield row 0
+    cost = np.array([[1.0, 1.1], [1.05, 9.0], [5.0, 5.0]])
+    assert _assigned_rows(cost).tolist() == [0, 1]  # 1.1 + 1.05 < 1.0 + 5.0
+    assert _assigned_rows(np.array([[3.0], [1.0], [2.0]])).tolist() == [1]
