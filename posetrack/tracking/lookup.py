@@ -25,6 +25,18 @@ in blocks of four, added, then the remaining dimensions), so the neighbours and 
 scores are those of a kd-tree query followed by eq. 3; only exact ties could be broken
 otherwise (here the lower database row).  For the 12 permutations of a frame whose
 extrema jumped the search alone is 5× faster than ``cKDTree.query``.
+
+Normalised frame
+----------------
+Database features are stored relative to the pelvis with the heading removed
+(:mod:`posetrack.database`).  The depth image does not show the pelvis, so both sides
+are expressed relative to a point they can both compute: the query relative to the
+centroid of the point cloud, each database pose relative to the centroid of its
+camera-facing surface (the mesh vertices whose normals face +Z, the camera side of a
+normalised pose, each vertex weighted by the image area it covers), both turned by the
+estimated viewing heading.  A chosen pose is
+placed back in the tracker frame with that heading and with its surface centroid on
+the cloud's centroid.
 """
 
 from __future__ import annotations
