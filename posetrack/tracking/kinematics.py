@@ -383,14 +383,7 @@ class SkinModel:
 
     def _fk(self, theta: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         out: tuple[FloatArray, FloatArray, FloatArray, FloatArray] = _kinematics_kernel(
-            theta,
-            self.offsets_m,
-            self.parents,
-            self.joint_group,
-            self.group_kind,
-            self.group_start,
-            self.group_size,
-            self.group_axes,
+            theta, *self.tables[:7]
         )
         return out
 
