@@ -207,12 +207,14 @@ def test_the_compiled_sum_is_numpys_to_the_bit(n: int, lo: int, seed: int) -> No
     rng = np.random.default_rng(seed)
     a = rng.exponential(size=n + lo) * 10.0 ** rng.uniform(-4, 4, size=n + lo)
     assert pairwise_sum(a, lo, n) == np.add.reduce(a[lo:])
-    # a plain running sum differs from it somewhere in such data (the test can fail)
-    if n > 1000:
-        assert any(
-            pairwise_sum(b, 0, b.size) != float(sum(b.tolist()))
-            for b in (a[lo:], a[lo:] * 1.1, a[lo:] ** 0.5)
-        )
+
+
+def test_the_pairwise_order_matters_here() -> None:
+    """The property above can fail: on such data a running sum is not numpy's sum."""
+    a = np.random.default_rng(1).exponential(size=3000)
+    a *= 10.0 ** np.random.default_rng(2).uniform(-4, 4, size=3000)
+    assert pairwise_sum(a, 0, a.size) == np.add.reduce(a)
+    assert pairwise_sum(a, 0, a.size) != float(sum(a.tolist()))
 
 
 _TERMS_SCRIPT = """
