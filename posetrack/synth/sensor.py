@@ -38,11 +38,15 @@ Randomness
 :func:`apply_sensor` takes an explicit generator.  It first draws one seed per random
 effect (always the same number of draws), so the realisation of one effect does not
 depend on which other effects are switched on, and the result is a pure function of
-the generator's state.
+the generator's state.  The noise's standard normal values are the normal quantiles of
+32-bit uniform draws (:func:`standard_normals`: within 2e-6 σ of the exact quantile,
+four times cheaper than numpy's ziggurat), and the dropouts' positions are drawn as
+geometric gaps (:func:`dropout_positions`), not as one uniform value per pixel.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, fields, replace
 from typing import Literal
@@ -57,7 +61,15 @@ from posetrack.errors import ConfigError
 FloatArray = NDArray[np.float64]
 QuantMode = Literal["fixed", "disparity"]
 
-__all__ = ["SENSOR_PROFILES", "QuantMode", "SensorParams", "apply_sensor", "sensor_profile"]
+__all__ = [
+    "SENSOR_PROFILES",
+    "QuantMode",
+    "SensorParams",
+    "apply_sensor",
+    "dropout_positions",
+    "sensor_profile",
+    "standard_normals",
+]
 
 _SWITCHES = ("mixed_pixels", "edge_holes", "bias", "noise", "quantize", "dropout")
 
@@ -220,18 +232,180 @@ def sensor_profile(camera_name: str) -> SensorParams:
 # ``inf`` as in numpy, instead of a checked Python error, so that the loops have no
 # branches and vectorise.
 #
-# :func:`_image_pass` goes once through the image, row by row.  It draws the row's
-# normal and dropout values from the two numpy generators themselves (numba's
-# ``Generator.standard_normal`` and ``random`` are ports of numpy's algorithms that
-# advance the generator's own bit generator, so one value at a time in raster order
-# gives the values of numpy's one draw for the whole image; the normals cost about half
-# as much as in numpy's own loop), checks the depths, applies effects 2, 3, 4 and 6 to
-# every pixel as if it were not an edge pixel, and finds the edge pixels.  The 3×3
+# The noise's normal values and the dropouts' positions are drawn for the whole image
+# first (see "random draws" below).  :func:`_image_pass` then goes once through the
+# image, row by row: it checks the depths, applies effects 2, 3, 4 and 6 to every pixel
+# as if it were not an edge pixel, and finds the edge pixels.  The 3×3
 # range is separable (a minimum of minima is the minimum), so the 1×3 range of each row
 # is computed once into a ring of three rows that the 3×1 pass reads; minima and maxima
 # are exact, so these are the values of a direct 3×3 loop.  Once all edge pixels are
 # known, their draws are made and :func:`_edge_pixels` redoes them from their mixed
 # depths, with their holes.
+
+
+# --------------------------------------------------------------------------- random draws
+#
+# The noise needs one standard normal value per pixel (307,200 at 640 × 480), which
+# numpy's ziggurat draws at about 18 ns each on this project's 2-core host (5.5 ms an
+# image, most of the effects' time).  Each value is instead the normal quantile at
+# ``p = (k + 0.5) / 2^32`` of 32 random bits ``k`` (half a raw 64-bit word of the
+# generator), about 5 ns: inside [8/4096, 4088/4096] the cubic Hermite interpolation of
+# a 4,096-bin table of the quantile and its slope (within 2e-6 of the exact quantile,
+# in units of σ); outside it (0.4 % of the draws, |z| > 2.885, down to ±6.34) the
+# quantile itself, by Newton's method on ``erfc``.  The dropouts are Bernoulli trials
+# per pixel: their positions are drawn as geometric gaps, about ``p·N`` draws instead
+# of ``N`` uniform ones, with the same distribution.
+
+#: log2 of the number of bins of the quantile table.
+_QUANTILE_BITS = 12
+#: Bins at each end of the table where the quantile is computed, not interpolated.
+_TAIL_BINS = 8
+
+
+@functools.cache
+def _quantile_table() -> FloatArray:
+    """The cubic of each bin of the standard normal quantile ``Q`` over ``p`` in
+    ``[i / B, (i + 1) / B]`` (``B`` = 2^12 bins), as coefficients ``c`` of
+    ``c₀ + c₁t + c₂t² + c₃t³`` in ``t = B·p − i``: the Hermite cubic of ``Q`` and
+    ``Q' = 1 / φ(Q)`` at the bin's ends, (B, 4) float64 (the two end bins, whose outer
+    ends are infinite, are zeros and never read)."""
+    from scipy.special import ndtri
+
+    b = 1 << _QUANTILE_BITS
+    q = np.zeros(b + 1)
+    q[1:b] = ndtri(np.arange(1, b) / b)
+    m = np.zeros(b + 1)  # the slope over one bin, Q'(p) / B
+    m[1:b] = math.sqrt(2.0 * math.pi) * np.exp(0.5 * q[1:b] ** 2) / b
+    q0, q1, m0, m1 = q[:-1], q[1:], m[:-1], m[1:]
+    c = np.stack([q0, m0, 3.0 * (q1 - q0) - 2.0 * m0 - m1, 2.0 * (q0 - q1) + m0 + m1], axis=1)
+    c[[0, -1]] = 0.0
+    return np.ascontiguousarray(c)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _lower_tail_quantile(p: float) -> float:
+    """The standard normal quantile of ``0 < p <= 0.5``: a rational approximation
+    (Abramowitz & Stegun 26.2.23, within 4.5e-4) refined by three Newton steps on
+    ``Φ(z) = erfc(−z / √2) / 2``."""
+    t = math.sqrt(-2.0 * math.log(p))
+    num = 2.515517 + t * (0.802853 + t * 0.010328)
+    den = 1.0 + t * (1.432788 + t * (0.189269 + t * 0.001308))
+    z = -(t - num / den)
+    for _ in range(3):
+        cdf = 0.5 * math.erfc(-z / math.sqrt(2.0))
+        pdf = math.exp(-0.5 * z * z) / math.sqrt(2.0 * math.pi)
+        z -= (cdf - p) / pdf
+    return z
+
+
+#: The bits below a quantile table bin's index, and the bounds of the interpolated bins
+#: as 32-bit values: ``k`` in ``[_BODY_LO, _BODY_HI]`` is interpolated.
+_FRACTION_BITS = 32 - _QUANTILE_BITS
+_BODY_LO = _TAIL_BINS << _FRACTION_BITS
+_BODY_HI = (((1 << _QUANTILE_BITS) - _TAIL_BINS) << _FRACTION_BITS) - 1
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _interpolated_quantile(k: int | np.int64, c: FloatArray) -> float:
+    """The table's cubic interpolation of the quantile at ``(k + 0.5) / 2^32``, for
+    ``_BODY_LO <= k <= _BODY_HI`` (``c``: :func:`_quantile_table`)."""
+    i = k >> _FRACTION_BITS
+    t = ((k & ((1 << _FRACTION_BITS) - 1)) + 0.5) * (1.0 / (1 << _FRACTION_BITS))
+    return float(c[i, 0] + t * (c[i, 1] + t * (c[i, 2] + t * c[i, 3])))
+
+
+@numba.njit(cache=True, inline="always")
+def _clamped(k: np.int64) -> np.int64:
+    """``k`` clamped into the interpolated bins, ``[_BODY_LO, _BODY_HI]``."""
+    if k < _BODY_LO:
+        return np.int64(_BODY_LO)
+    return np.int64(_BODY_HI) if k > _BODY_HI else k
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _tail_quantile(k: int | np.int64) -> float:
+    """The quantile at ``(k + 0.5) / 2^32`` outside the interpolated bins."""
+    if k < _BODY_LO:
+        return _lower_tail_quantile((k + 0.5) / 4294967296.0)
+    return -_lower_tail_quantile((4294967296.0 - k - 0.5) / 4294967296.0)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _normals_kernel(words: NDArray[np.uint64], n: int, c: FloatArray) -> FloatArray:
+    """The ``n`` normal values of the 32-bit halves of ``words`` (low half first): a
+    branch-free pass that interpolates every value (the tails' bins clamped), then the
+    tails' values."""
+    out = np.empty(n + 1)
+    low = np.uint64(0xFFFFFFFF)
+    half = np.uint64(32)
+    for j in range((n + 1) // 2):
+        w = words[j]
+        a = np.int64(w & low)
+        b = np.int64(w >> half)
+        out[2 * j] = _interpolated_quantile(_clamped(a), c)
+        out[2 * j + 1] = _interpolated_quantile(_clamped(b), c)
+    for j in range((n + 1) // 2):
+        w = words[j]
+        a = np.int64(w & low)
+        b = np.int64(w >> half)
+        if a < _BODY_LO or a > _BODY_HI:
+            out[2 * j] = _tail_quantile(a)
+        if b < _BODY_LO or b > _BODY_HI:
+            out[2 * j + 1] = _tail_quantile(b)
+    return out[:n]
+
+
+def standard_normals(gen: np.random.Generator, n: int) -> FloatArray:
+    """``n`` standard normal values, as the noise draws them (module comment above):
+    the exact normal quantile at ``(k + 0.5) / 2^32`` of consecutive 32-bit halves
+    ``k`` of ``ceil(n / 2)`` raw 64-bit words of ``gen``'s bit generator, interpolated
+    within 2e-6 inside the table.
+
+    Parameters
+    ----------
+    gen : numpy.random.Generator
+    n : int
+
+    Returns
+    -------
+    (n,) float64
+    """
+    return _normals_kernel(_raw_words(gen, n), n, _quantile_table())
+
+
+def _raw_words(gen: np.random.Generator, n: int) -> NDArray[np.uint64]:
+    """The ``ceil(n / 2)`` raw 64-bit words that give ``n`` draws of 32 bits."""
+    words: NDArray[np.uint64] = gen.bit_generator.random_raw((n + 1) // 2)
+    return words
+
+
+def dropout_positions(gen: np.random.Generator, n: int, prob: float) -> NDArray[np.int64]:
+    """The indices in ``[0, n)`` that a Bernoulli(``prob``) trial per index selects,
+    increasing: the gaps between them are geometric, drawn in chunks of about the
+    expected count until they pass ``n``.
+
+    Parameters
+    ----------
+    gen : numpy.random.Generator
+    n : int
+    prob : float
+        In [0, 1].
+
+    Returns
+    -------
+    (K,) int64
+    """
+    if prob <= 0.0 or n <= 0:
+        return np.zeros(0, dtype=np.int64)
+    chunk = int(n * prob * 1.1) + 16
+    parts = []
+    last = -1
+    while last < n:
+        pos = last + np.cumsum(gen.geometric(prob, size=chunk))
+        parts.append(pos)
+        last = int(pos[-1])
+    out = np.concatenate(parts)
+    return out[: int(np.searchsorted(out, n))]
 
 
 @numba.njit(cache=True)
@@ -281,14 +455,13 @@ def _chain(
     quant_step_m: float,
     q_per_m: float,
     dropout: bool,
-    dropout_prob: float,
 ) -> float:
     """Effects 2, 3, 4 and 6 on the (possibly mixed) depth ``x`` of a valid pixel, metres.
 
-    ``z`` is the pixel's standard normal draw, ``u`` its uniform dropout draw (either
-    is ignored when its effect is off), ``quant`` is 0 (off), 1 (fixed) or 2
-    (disparity).  Scalars only: an array argument would cost a reference count per
-    pixel.
+    ``z`` is the pixel's standard normal draw, ``u`` is 1 where the pixel drops out and
+    0 elsewhere (either is ignored when its effect is off), ``quant`` is 0 (off), 1
+    (fixed) or 2 (disparity).  Scalars only: an array argument would cost a reference
+    count per pixel.
     """
     if bias:
         x = x + bias_m + bias_per_m * x
@@ -303,15 +476,15 @@ def _chain(
         ok = (level < np.inf) & (level > 0.0)
         x = 1.0 / (q_per_m * level) if ok else 0.0
     if dropout:
-        x = 0.0 if u < dropout_prob else x
+        x = 0.0 if u != 0.0 else x
     return x
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _image_pass(
     d: FloatArray,
-    g_noise: np.random.Generator,
-    g_drop: np.random.Generator,
+    normals: FloatArray,
+    drop_at: NDArray[np.int64],
     out: NDArray[np.floating],
     find_edges: bool,
     threshold_m: float,
@@ -324,7 +497,6 @@ def _image_pass(
     quant_step_m: float,
     q_per_m: float,
     dropout: bool,
-    dropout_prob: float,
 ) -> tuple[int, NDArray[np.int64], FloatArray]:
     """Apply the non-edge effects to every pixel and find the edge pixels.
 
@@ -332,10 +504,12 @@ def _image_pass(
     ----------
     d : (H, W) float64
         Clean depth, metres, 0 = no return.
-    g_noise, g_drop : numpy.random.Generator
-        The generators of the noise and of the dropouts: with the effect on, one
-        standard normal value, resp. one uniform value, is drawn per pixel (raster
-        order).
+    normals : (H·W,) float64
+        The noise's standard normal values in raster order (:func:`standard_normals`);
+        empty without noise.
+    drop_at : (K,) int64
+        Flat indices of the pixels that drop out, increasing
+        (:func:`dropout_positions`); empty without dropouts.
     out : (H, W) float32 or float64
         Output: the measured depth as if no pixel were an edge pixel (rounded to the
         array's type), metres, 0 = no return.
@@ -343,8 +517,8 @@ def _image_pass(
         Whether to find the edge pixels.
     threshold_m : float
         Edge threshold on ``max − min`` of the valid 3×3 neighbourhood, metres.
-    bias, bias_m, bias_per_m, noise, sigma_at_2m_m, quant_step_m, q_per_m, dropout,
-    dropout_prob : bool or float
+    bias, bias_m, bias_per_m, noise, sigma_at_2m_m, quant_step_m, q_per_m, dropout :
+    bool or float
         The fields of :class:`SensorParams` (``sigma_at_2m_m`` is
         ``noise_sigma_at_2m_m``, ``q_per_m`` is ``quant_disparity_per_m``).
     quant : int
@@ -359,7 +533,7 @@ def _image_pass(
         Flat (raster-order) indices of the edge pixels, increasing.
     edge_values : (4, E) float64
         For the same pixels: the smallest and largest valid depth of the 3×3
-        neighbourhood (metres), the normal draw and the dropout draw.
+        neighbourhood (metres), the normal draw and the dropout flag (1: drops out).
     """
     h, w = d.shape
     n_cap = h * w if find_edges else 0
@@ -371,8 +545,9 @@ def _image_pass(
     pad = np.empty((2, w + 2))
     lo, hi = ring[6], ring[7]
     z = np.zeros(w)  # stays 0 (and unused) without noise
-    du = np.ones(w)  # stays 1 (and unused) without dropouts
+    du = np.zeros(w)  # 1 where a pixel drops out
     n_edge = 0
+    k_drop = 0
     for v in range(h):
         row = d[v]
         o = out[v]
@@ -382,32 +557,33 @@ def _image_pass(
         if bad:
             return -1, edge_index[:0], edge_f[:, :0]
         if noise:
-            for u in range(w):
-                z[u] = g_noise.standard_normal()
+            z[:] = normals[v * w : (v + 1) * w]
         if dropout:
-            for u in range(w):
-                du[u] = g_drop.random()
+            du[:] = 0.0
+            while k_drop < drop_at.shape[0] and drop_at[k_drop] < (v + 1) * w:
+                du[drop_at[k_drop] - v * w] = 1.0
+                k_drop += 1
         # one loop per quantisation mode, whose constant ``quant`` lets the compiler
         # drop the other modes' branches
         if quant == 0:
             for u in range(w):
                 x = _chain(
                     row[u], z[u], du[u], bias, bias_m, bias_per_m, noise, sigma_at_2m_m,
-                    0, quant_step_m, q_per_m, dropout, dropout_prob,
+                    0, quant_step_m, q_per_m, dropout,
                 )  # fmt: skip
                 o[u] = x if row[u] > 0.0 else 0.0
         elif quant == 1:
             for u in range(w):
                 x = _chain(
                     row[u], z[u], du[u], bias, bias_m, bias_per_m, noise, sigma_at_2m_m,
-                    1, quant_step_m, q_per_m, dropout, dropout_prob,
+                    1, quant_step_m, q_per_m, dropout,
                 )  # fmt: skip
                 o[u] = x if row[u] > 0.0 else 0.0
         else:
             for u in range(w):
                 x = _chain(
                     row[u], z[u], du[u], bias, bias_m, bias_per_m, noise, sigma_at_2m_m,
-                    2, quant_step_m, q_per_m, dropout, dropout_prob,
+                    2, quant_step_m, q_per_m, dropout,
                 )  # fmt: skip
                 o[u] = x if row[u] > 0.0 else 0.0
         if not find_edges:
@@ -469,7 +645,6 @@ def _edge_pixels(
     quant_step_m: float,
     q_per_m: float,
     dropout: bool,
-    dropout_prob: float,
 ) -> None:
     """Redo the edge pixels: mixed pixels, effects 2, 3, 4 and 6, then edge holes.
 
@@ -487,8 +662,7 @@ def _edge_pixels(
         [0, 2^52) that gives its weight ``t``, the uniform draw that picks a hole (each
         may be empty when its effect is off).
     mixed_pixels, mixed_prob, edge_holes, edge_hole_prob, bias, bias_m, bias_per_m,
-    noise, sigma_at_2m_m, quant, quant_step_m, q_per_m, dropout, dropout_prob : bool,
-    float or int
+    noise, sigma_at_2m_m, quant, quant_step_m, q_per_m, dropout : bool, float or int
         The fields of :class:`SensorParams`, named as in :func:`_image_pass`.
     """
     for k in range(edge_index.shape[0]):
@@ -500,7 +674,7 @@ def _edge_pixels(
             x = t * edge_f[0, k] + (1.0 - t) * edge_f[1, k]
         x = _chain(
             x, edge_f[2, k], edge_f[3, k], bias, bias_m, bias_per_m, noise,
-            sigma_at_2m_m, quant, quant_step_m, q_per_m, dropout, dropout_prob,
+            sigma_at_2m_m, quant, quant_step_m, q_per_m, dropout,
         )  # fmt: skip
         if edge_holes and hole_u[k] < edge_hole_prob:
             x = 0.0
@@ -582,10 +756,17 @@ def _measure(
         p.bias, float(p.bias_m), float(p.bias_per_m),
         p.noise, float(p.noise_sigma_at_2m_m),
         quant, float(p.quant_step_m), float(p.quant_disparity_per_m),
-        p.dropout, float(p.dropout_prob),
+        p.dropout,
     )  # fmt: skip
+    n = d0.size
+    normals = standard_normals(g_noise, n) if p.noise else np.zeros(0)
+    drop_at = (
+        dropout_positions(g_drop, n, float(p.dropout_prob))
+        if p.dropout
+        else np.zeros(0, dtype=np.int64)
+    )
     n_edge, edge_index, edge_f = _image_pass(
-        d0, g_noise, g_drop, out, find_edges, float(p.edge_threshold_m), *effects
+        d0, normals, drop_at, out, find_edges, float(p.edge_threshold_m), *effects
     )
     if n_edge < 0:
         gen.bit_generator.state = state  # as if nothing had been drawn

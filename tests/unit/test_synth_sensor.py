@@ -6,11 +6,12 @@ from __future__ import annotations
 import dataclasses
 import itertools
 
-import numba
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy import stats
+from scipy.special import ndtri
 
 from posetrack.camera import CAMERA_PROFILES, Camera, camera_profile
 from posetrack.errors import ConfigError
@@ -301,7 +302,8 @@ def _reference_apply_sensor(
         d = np.where(valid0, d + params.bias_m + params.bias_per_m * d, 0.0)
     if params.noise:
         sigma = params.noise_sigma_at_2m_m * (d / 2.0) ** 2
-        d = np.where(valid0, d + sigma * g_noise.standard_normal(d.shape), 0.0)
+        normal = sensor.standard_normals(g_noise, d.size).reshape(d.shape)
+        d = np.where(valid0, d + sigma * normal, 0.0)
     d[d <= 0.0] = 0.0
     if params.quantize:
         if params.quant_mode == "fixed":
@@ -316,7 +318,7 @@ def _reference_apply_sensor(
         hole = g_holes.random(n_edge) < params.edge_hole_prob
         d[rows[hole], cols[hole]] = 0.0
     if params.dropout:
-        d[g_drop.random(d.shape) < params.dropout_prob] = 0.0
+        d.reshape(-1)[sensor.dropout_positions(g_drop, d.size, params.dropout_prob)] = 0.0
     d[~valid0] = 0.0
     return d  # apply_sensor returns d.astype(np.float32)
 
@@ -431,30 +433,79 @@ def test_an_invalid_depth_in_any_row_raises_and_draws_nothing(bad: float) -> Non
     assert gen.bit_generator.state == before
 
 
-@numba.njit
-def _draw_one_at_a_time(
-    g_normal: np.random.Generator, g_uniform: np.random.Generator, n: int
-) -> tuple[np.ndarray, np.ndarray]:
-    normal = np.empty(n)
-    uniform = np.empty(n)
-    for i in range(n):
-        normal[i] = g_normal.standard_normal()
-        uniform[i] = g_uniform.random()
-    return normal, uniform
+def _halves(gen: np.random.Generator, n: int) -> np.ndarray:
+    """The 32-bit halves (low half first) of the raw words that give ``n`` draws."""
+    words = gen.bit_generator.random_raw((n + 1) // 2)
+    k = np.empty(2 * words.size, dtype=np.int64)
+    k[0::2] = words & np.uint64(0xFFFFFFFF)
+    k[1::2] = words >> np.uint64(32)
+    return k[:n]
 
 
 @pytest.mark.parametrize("seed", [0, 8, 2**40 + 3])
-def test_compiled_draws_one_at_a_time_are_numpys_draws(seed: int) -> None:
-    # the image pass draws the noise and dropout values in numba, one pixel at a time;
-    # 10^6 normals include thousands of the ziggurat's rare branches (wedges and tail)
-    n = 1_000_000
-    g_normal, g_uniform = np.random.default_rng(seed), np.random.default_rng(seed + 1)
-    normal, uniform = _draw_one_at_a_time(g_normal, g_uniform, n)
-    r_normal, r_uniform = np.random.default_rng(seed), np.random.default_rng(seed + 1)
-    assert normal.tobytes() == r_normal.standard_normal(n).tobytes()
-    assert uniform.tobytes() == r_uniform.random(n).tobytes()
-    assert g_normal.bit_generator.state == r_normal.bit_generator.state
-    assert g_uniform.bit_generator.state == r_uniform.bit_generator.state
+def test_the_normals_are_the_exact_quantiles_of_their_bits(seed: int) -> None:
+    # 10^6 values: thousands in the tails' bins, where the quantile is computed
+    n = 1_000_001
+    gen, ref = np.random.default_rng(seed), np.random.default_rng(seed)
+    z = sensor.standard_normals(gen, n)
+    bits = _halves(ref, n)
+    exact = ndtri((bits + 0.5) / 2.0**32)
+    assert z.shape == (n,)
+    assert np.abs(z - exact).max() < 2e-6
+    tails = (bits < 8 << 20) | (bits >= 4088 << 20)  # outside the interpolated bins
+    assert tails.sum() > 1000
+    np.testing.assert_allclose(z[tails], exact[tails], rtol=1e-12)
+    assert gen.bit_generator.state == ref.bit_generator.state
+
+
+def test_the_normals_of_the_extreme_bits() -> None:
+    # the smallest and largest 32-bit values, the tables' ends and the median
+    k = np.array(
+        [0, 1, (8 << 20) - 1, 8 << 20, 2**31 - 1, 2**31, (4088 << 20) - 1, 4088 << 20, 2**32 - 1]
+    )
+    got = np.array([sensor._tail_quantile(int(x)) for x in k[[0, 1, 2, 7, 8]]])
+    np.testing.assert_allclose(got, ndtri((k[[0, 1, 2, 7, 8]] + 0.5) / 2.0**32), rtol=1e-13)
+    table = sensor._quantile_table()
+    body = np.array([sensor._interpolated_quantile(int(x), table) for x in k[3:7]])
+    np.testing.assert_allclose(body, ndtri((k[3:7] + 0.5) / 2.0**32), atol=2e-6)
+    assert got[0] == pytest.approx(-6.3379577, abs=1e-6) and got[-1] == -got[0]
+
+
+def test_the_normals_are_standard_normal() -> None:
+    z = sensor.standard_normals(np.random.default_rng(3), 400_000)
+    assert abs(z.mean()) < 4 / np.sqrt(z.size)
+    assert z.std() == pytest.approx(1.0, abs=4 * np.sqrt(2 / z.size))
+    assert stats.kstest(z, "norm").pvalue > 1e-3
+    # the tails as often as the normal law says
+    for c in (2.0, 3.0, 4.0):
+        expected = 2 * stats.norm.sf(c) * z.size
+        assert abs(np.count_nonzero(np.abs(z) > c) - expected) < 5 * np.sqrt(expected) + 1
+
+
+@pytest.mark.parametrize("prob", [0.002, 0.1, 0.7])
+def test_dropout_positions_are_bernoulli_trials(prob: float) -> None:
+    n = 200_000
+    pos = sensor.dropout_positions(np.random.default_rng(4), n, prob)
+    assert pos.dtype == np.int64 and np.all(np.diff(pos) > 0)
+    assert pos[0] >= 0 and pos[-1] < n
+    assert abs(pos.size - prob * n) < 5 * np.sqrt(n * prob * (1 - prob))
+    # independent of the position: the same rate in each half, gaps geometric
+    half = np.count_nonzero(pos < n // 2)
+    assert abs(half - pos.size / 2) < 5 * np.sqrt(pos.size / 4)
+    gaps = np.diff(pos)
+    sd = np.sqrt(1 - prob) / prob  # of a geometric gap
+    assert abs(gaps.mean() - 1 / prob) < 5 * sd / np.sqrt(gaps.size)
+    assert gaps.std() == pytest.approx(sd, rel=0.2)
+
+
+def test_dropout_positions_at_the_extreme_rates() -> None:
+    g = np.random.default_rng(0)
+    assert sensor.dropout_positions(g, 1000, 0.0).size == 0
+    np.testing.assert_array_equal(sensor.dropout_positions(g, 1000, 1.0), np.arange(1000))
+    assert sensor.dropout_positions(g, 0, 0.5).size == 0
+    a = sensor.dropout_positions(np.random.default_rng(9), 5000, 0.01)
+    b = sensor.dropout_positions(np.random.default_rng(9), 5000, 0.01)
+    np.testing.assert_array_equal(a, b)
 
 
 def test_all_switch_combinations_equal_the_numpy_formulation() -> None:
