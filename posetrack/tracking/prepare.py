@@ -322,7 +322,10 @@ class PreparedFrame:
 
 @numba.njit(cache=True)
 def _foreground(
-    depth: FloatArray, background: FloatArray, margin: float, max_range: float
+    depth: FloatArray | NDArray[np.float32],
+    background: FloatArray | NDArray[np.float32],
+    margin: float,
+    max_range: float,
 ) -> BoolArray:
     """Step 2: ``d < b − margin`` (valid b) or ``d < max_range`` (no background)."""
     h, w = depth.shape
@@ -659,6 +662,13 @@ def _cloud(
 # ---------------------------------------------------------------------------------------
 
 
+def _as_image(a: NDArray[np.floating]) -> NDArray[np.float32] | FloatArray:
+    """A C-contiguous float32 or float64 view (or copy) of a depth image."""
+    if isinstance(a, np.ndarray) and a.dtype in (np.float32, np.float64):
+        return np.ascontiguousarray(a)
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
 def _reduced_camera(camera: Camera, s: int) -> Camera:
     """``Camera.scaled(1 / s)`` of the camera cropped to a multiple of ``s`` pixels."""
     ws, hs = camera.width // s, camera.height // s
@@ -781,8 +791,10 @@ def prepare(
     (9, [0.0, -0.0, -2.0])
     """
     prm = params if params is not None else PrepParams()
-    d = np.ascontiguousarray(depth_m, dtype=np.float64)
-    b = np.ascontiguousarray(background_m, dtype=np.float64)
+    # the foreground test reads the images as they are (float32 or float64, whose values
+    # it compares in float64 alike); only the window around the foreground is converted
+    d = _as_image(depth_m)
+    b = _as_image(background_m)
     if d.shape != camera.shape:
         raise ImageShapeError(f"depth image shape {d.shape} is not the camera's {camera.shape}")
     if b.shape != camera.shape:
@@ -792,12 +804,12 @@ def prepare(
     # steps 3-5 look at most two pixels beyond the foreground: they run on its bounding
     # box with that margin, which gives the same values as the whole image
     v0, v1, u0, u1 = _window(fg, 2, 1)
-    dw = np.ascontiguousarray(d[v0:v1, u0:u1])
+    dw = np.ascontiguousarray(d[v0:v1, u0:u1], dtype=np.float64)
     mw = _contour(
         dw,
         np.ascontiguousarray(fg[v0:v1, u0:u1]),
         prm,
-        np.ascontiguousarray(b[v0:v1, u0:u1]),
+        np.ascontiguousarray(b[v0:v1, u0:u1], dtype=np.float64),
         camera,
     )
     radial = camera.depth_kind == "radial"

@@ -131,6 +131,14 @@ class TrackerLoopParams:
         iterations and 3 kept, or 2 and 4, were no better).
     restart_refine_top : int
         Candidates refined in full after the screening (at least 1).
+    dual_screen_iterations : int
+        **[choice]** When the two lookups of the database hypothesis give different poses
+        (:meth:`Tracker._db_hypothesis`), each is first refined by this many iterations
+        and scored, and only the better one is refined in full from its database pose
+        (the same refinement as without screening).  0 refines both in full.  Default
+        2: such a frame's iterations fall from 28 to 18, and the standard suite (seeds
+        0-2) measured 43.3 mm against 43.2 in full (141_04 seed 3: 72.8 against 71.7;
+        both within the noise).
     reinit_vote_m : float
         **[choice]** Re-initialise from the database when the better of the two
         hypotheses still explains the cloud badly: eq. 4 + eq. 5 of the vote's winner
@@ -296,6 +304,7 @@ class TrackerLoopParams:
     restart_both_signs: bool = False
     restart_screen_iterations: int = 2
     restart_refine_top: int = 2
+    dual_screen_iterations: int = 2
     reinit_vote_m: float = 0.06
     reinit_margin_m: float = 0.02
     temporal_weight: float = 0.0
@@ -336,6 +345,10 @@ class TrackerLoopParams:
             raise ConfigError(
                 "tracker restart_screen_iterations must be >= 0, "
                 f"got {self.restart_screen_iterations}"
+            )
+        if self.dual_screen_iterations < 0:
+            raise ConfigError(
+                f"tracker dual_screen_iterations must be >= 0, got {self.dual_screen_iterations}"
             )
         if self.restart_refine_top < 1:
             raise ConfigError(
@@ -527,6 +540,11 @@ class Tracker:
         self.screen_localopt = (
             replace(params.localopt, iterations=params.loop.restart_screen_iterations)
             if params.loop.restart_screen_iterations > 0
+            else None
+        )
+        self.dual_screen_localopt = (
+            replace(params.localopt, iterations=params.loop.dual_screen_iterations)
+            if params.loop.dual_screen_iterations > 0
             else None
         )
         rest = self.mesh.rest_vertices_m
@@ -824,7 +842,8 @@ class Tracker:
         When the features were chosen by the prediction (``feature_gate_m``) and differ
         from the first five extrema, the first five are looked up as well, which do not
         depend on a track that may be wrong; if the two lookups give different poses,
-        both are refined and the one with the better eq. 4 + eq. 5 score is θ^DB_t.
+        both are refined (``dual_screen_iterations`` iterations each, then the better
+        one in full from its database pose), and the better by eq. 4 + eq. 5 is θ^DB_t.
         Refining only the one that scores better as it is (one refinement instead of
         two, in about 80 % of the frames) measured worse: eq. 7 seeds 0-1 / 2-3 43.5 /
         43.9 against 43.0 / 42.8 mm, frames over 100 mm 3.9 / 4.2 % against 3.4 /
@@ -836,9 +855,17 @@ class Tracker:
             other = self._lookup(first5, heading, previous=True, n=1)
             clock.lap("lookup")
             if other and other[0].index != found[0].index:
-                thetas = [
-                    self._refine(c[0].theta_w, scene, self.db_localopt) for c in (found, other)
-                ]
+                starts = [c[0].theta_w for c in (found, other)]
+                screen = self.dual_screen_localopt
+                if screen is not None:
+                    first = [self._refine(t, scene, screen) for t in starts]
+                    clock.lap("local_opt")
+                    pick = int(np.argmin([self._score(t, scene, temporal=False) for t in first]))
+                    clock.lap("voting")
+                    theta = self._refine(starts[pick], scene, self.db_localopt)
+                    clock.lap("local_opt")
+                    return theta
+                thetas = [self._refine(t, scene, self.db_localopt) for t in starts]
                 clock.lap("local_opt")
                 scores = [self._score(t, scene, temporal=False) for t in thetas]
                 clock.lap("voting")

@@ -174,17 +174,34 @@ def test_the_tracker_takes_its_features_near_the_predicted_effectors(
     wrong_theta[3] += math.pi
     wrong = dataclasses.replace(right, theta_w=wrong_theta, index=right.index + 1)
     right_refined = tr._refine(right.theta_w, scene, tr.db_localopt)
-    for spoiled in ("first five", "chosen"):
+    real_refine = tr._refine
+    spent: list[int] = []
 
-        def lookup(sc: _Scene, h: float, *, previous: bool, n: int, spoiled: str = spoiled) -> Any:
-            first_five = np.array_equal(sc.features_w, ext[:5])
-            return [wrong if first_five == (spoiled == "first five") else right]
+    def refine(theta: Any, sc: _Scene, params: Any) -> Any:
+        spent.append(params.iterations)
+        return real_refine(theta, sc, params)
 
-        tr._lookup = lookup  # type: ignore[method-assign]
-        got = tr._db_hypothesis(scene, heading, _StageClock())
-        assert got is not None
-        np.testing.assert_allclose(got, right_refined)
+    tr._refine = refine  # type: ignore[method-assign]
+    full = tr.db_localopt.iterations
+    # both refined in full, or both screened by two iterations and the better one in full
+    for screen in (None, dataclasses.replace(tr.params.localopt, iterations=2)):
+        tr.dual_screen_localopt = screen
+        for spoiled in ("first five", "chosen"):
+
+            def lookup(
+                sc: _Scene, h: float, *, previous: bool, n: int, spoiled: str = spoiled
+            ) -> Any:
+                first_five = np.array_equal(sc.features_w, ext[:5])
+                return [wrong if first_five == (spoiled == "first five") else right]
+
+            tr._lookup = lookup  # type: ignore[method-assign]
+            spent.clear()
+            got = tr._db_hypothesis(scene, heading, _StageClock())
+            assert got is not None
+            np.testing.assert_array_equal(got, right_refined)
+            assert spent == ([full, full] if screen is None else [2, 2, full])
     tr._lookup = real_lookup  # type: ignore[method-assign]
+    tr._refine = real_refine  # type: ignore[method-assign]
     bad = tr._score(tr._refine(wrong_theta, scene, tr.db_localopt), scene, temporal=False)
     assert tr._score(right_refined, scene, temporal=False) < bad - 0.01
 

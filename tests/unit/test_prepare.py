@@ -412,6 +412,29 @@ def test_the_foreground_window_gives_the_whole_images_values(
         np.testing.assert_array_equal(got.centroid_w, centroid)
 
 
+@pytest.mark.parametrize("contour", ["mixed", "erode"])
+def test_float32_and_float64_images_give_the_same_frame(
+    wave_pair: tuple[Camera, np.ndarray, np.ndarray, np.ndarray], contour: Contour
+) -> None:
+    # the foreground test reads float32 images as they are; the values are the same
+    cam, _, noisy, bg = wave_pair
+    prm = PrepParams(contour=contour)
+    d32 = noisy[len(noisy) // 2].astype(np.float32)
+    d32[10:12, 20:40] = np.nan  # no return, in both precisions
+    d32[40, 50] = -1.0
+    b32 = bg.astype(np.float32)
+    ref = prepare(d32.astype(np.float64), b32.astype(np.float64), cam, prm)
+    assert ref.n_points > 500
+    for d, b in ((d32, b32), (d32, b32.astype(np.float64)), (d32.astype(np.float64), b32)):
+        got = prepare(d, b, cam, prm)
+        np.testing.assert_array_equal(got.mask, ref.mask)
+        np.testing.assert_array_equal(got.cloud_w, ref.cloud_w)
+        np.testing.assert_array_equal(got.pixel_index, ref.pixel_index)
+    # an integer image is read as float64
+    whole = prepare(np.full(cam.shape, 2, dtype=np.int64), b32, cam, prm)
+    assert whole.n_points > 0
+
+
 # --- bad frames -------------------------------------------------------------------------
 
 

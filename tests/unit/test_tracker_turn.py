@@ -153,6 +153,7 @@ def test_lookup_candidates_are_distinct_and_best_first(
         {"temporal_weight": float("nan")},
         {"restart_screen_iterations": -1},
         {"restart_refine_top": 0},
+        {"dual_screen_iterations": -1},
     ],
 )
 def test_new_tracker_params_validate(kwargs: dict[str, Any]) -> None:
