@@ -41,6 +41,7 @@ __all__ = [
     "GridArgs",
     "bounding_box",
     "grid_bins",
+    "kernel_grid_of",
     "nearest_in_grid",
     "nearest_of",
     "nearest_point",
@@ -179,6 +180,14 @@ def _build_grid(
         for c in range(3):
             xyz[c, k] = pts[i, c]
     return h, lo, dims, start, order, xyz
+
+
+@numba.njit(cache=True)
+def kernel_grid_of(pts: FloatArray, cell_m: float) -> GridArgs:
+    """The grid of points (N >= 1, 3) as compiled kernels take it (:data:`GridArgs`),
+    built inside a compiled caller (:class:`CloudGrid` from Python)."""
+    h, lo, dims, start, order, xyz = _build_grid(pts, cell_m, _MAX_CELLS)
+    return (pts, lo, h, dims, start, order, xyz)
 
 
 @numba.njit(cache=True)

@@ -74,6 +74,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from posetrack.errors import ConfigError
+from posetrack.tracking.cloudgrid import kernel_grid_of, nearest_point
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
@@ -489,6 +490,10 @@ def _union_find(indptr: IntArray, indices: IntArray) -> tuple[IntArray, IntArray
     return labels, sizes
 
 
+#: Grid cell of the bridges' nearest-pair search, metres.
+_BRIDGE_CELL_M = 0.04
+
+
 @numba.njit(cache=True)
 def _bridges(
     cloud: FloatArray, labels: IntArray, sizes: IntArray, min_nodes: int, max_len: float
@@ -527,16 +532,18 @@ def _bridges(
         for i in range(n):
             kept[i] = keep_comp[labels[i]]
         return torso, kept, br, bw
-    # torso nodes sorted by x (the order among equal x does not matter: the comparison
-    # below is lexicographic, so the result is the same)
+    # the torso's nodes in a grid (in increasing node order, so that the grid's lower
+    # index on a tie is the lower node): each component node asks for its nearest torso
+    # node strictly nearer than the best pair so far.  The component's nodes come in
+    # increasing order, so the first of equally near pairs is kept: the minimum of
+    # (distance, component node, torso node), as a search of every pair gives it.
     tn = members[start[torso] : start[torso + 1]]
     nt = tn.shape[0]
-    tx = np.empty(nt)
+    tp = np.empty((nt, 3))
     for k in range(nt):
-        tx[k] = cloud[tn[k], 0]
-    order = np.argsort(tx)
-    xs = tx[order]
-    ts = tn[order]
+        for d in range(3):
+            tp[k, d] = cloud[tn[k], d]
+    grid = kernel_grid_of(tp, _BRIDGE_CELL_M)
     q = 0
     max2 = max_len * max_len
     for c in range(n_comp):
@@ -547,26 +554,11 @@ def _bridges(
         bb = -1
         for s in range(start[c], start[c + 1]):
             a = members[s]
-            xa = cloud[a, 0]
-            ya = cloud[a, 1]
-            za = cloud[a, 2]
-            mid = np.searchsorted(xs, xa)
-            for direction in range(2):
-                k = mid if direction == 0 else mid - 1
-                while 0 <= k < nt:
-                    dx = xa - xs[k]
-                    if dx * dx > best2:
-                        break
-                    b = ts[k]
-                    dy = ya - cloud[b, 1]
-                    dz = za - cloud[b, 2]
-                    d2 = dx * dx + dy * dy + dz * dz
-                    # lexicographic (distance, component node, torso node): deterministic
-                    if d2 < best2 or (d2 == best2 and (a < ba or (a == ba and b < bb))):
-                        best2 = d2
-                        ba = a
-                        bb = b
-                    k = k + 1 if direction == 0 else k - 1
+            d2, k = nearest_point(cloud[a, 0], cloud[a, 1], cloud[a, 2], grid, best2)
+            if k < nt:
+                best2 = d2
+                ba = a
+                bb = tn[k]
         if ba < 0:
             keep_comp[c] = False  # no torso point within max_len: dropped
             continue

@@ -327,19 +327,17 @@ def _foreground(
     margin: float,
     max_range: float,
 ) -> BoolArray:
-    """Step 2: ``d < b − margin`` (valid b) or ``d < max_range`` (no background)."""
+    """Step 2: ``d < b − margin`` (valid b) or ``d < max_range`` (no background), for a
+    valid d (finite, > 0); without branches, so that the loop vectorises."""
     h, w = depth.shape
-    fg = np.zeros((h, w), dtype=np.bool_)
+    fg = np.empty((h, w), dtype=np.bool_)
     for v in range(h):
         for u in range(w):
-            d = depth[v, u]
-            if not (np.isfinite(d) and d > 0.0):
-                continue
-            b = background[v, u]
-            if np.isfinite(b) and b > 0.0:
-                fg[v, u] = d < b - margin
-            else:
-                fg[v, u] = d < max_range
+            d = np.float64(depth[v, u])
+            b = np.float64(background[v, u])
+            valid_b = (b > 0.0) & (b < np.inf)  # false for NaN
+            limit = b - margin if valid_b else max_range
+            fg[v, u] = (d > 0.0) & (d < np.inf) & (d < limit)
     return fg
 
 

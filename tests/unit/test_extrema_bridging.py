@@ -14,6 +14,7 @@ from numpy.typing import NDArray
 from posetrack.errors import ConfigError
 from posetrack.tracking.extrema import (
     ExtremaParams,
+    _bridges,
     build_graph,
     extrema_on_graph,
     geodesic_distances,
@@ -186,3 +187,48 @@ def test_incremental_equals_restart_with_the_new_graph(seed: int) -> None:
     rst = extrema_on_graph(eg.graph, eg.source, 20, variant="restart", return_distances=True)
     assert np.array_equal(inc[0], rst[0]) and np.array_equal(inc[1], rst[1])
     assert inc[4] is not None and rst[4] is not None and np.array_equal(inc[4], rst[4])
+
+
+def _bridges_by_every_pair(
+    cloud: FloatArray, labels: IntArray, sizes: IntArray, min_nodes: int, max_len: float
+) -> tuple[int, list[tuple[int, int, float]]]:
+    """The bridging rule over every pair: per candidate component, the pair shorter than
+    ``max_len`` that is least by (distance, component node, torso node)."""
+    torso = int(np.argmax(sizes))  # the first of equally large ones
+    out = []
+    for c in range(sizes.size):
+        if c == torso or sizes[c] < min_nodes:
+            continue
+        a_nodes, t_nodes = np.flatnonzero(labels == c), np.flatnonzero(labels == torso)
+        diff = cloud[a_nodes][:, None, :] - cloud[t_nodes][None, :, :]
+        d2 = (diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1]) + diff[..., 2] ** 2
+        best = min(
+            (float(d2[i, j]), int(a_nodes[i]), int(t_nodes[j]))
+            for i in range(a_nodes.size)
+            for j in range(t_nodes.size)
+        )
+        if best[0] < max_len * max_len:
+            out.append((best[1], best[2], math.sqrt(best[0])))
+    return torso, out
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_bridges_are_the_least_pairs_of_every_pair(seed: int) -> None:
+    # random components on a coarse lattice, so that many pairs are equally near
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(30, 300))
+    cloud = rng.integers(-12, 13, size=(n, 3)).astype(np.float64) * 0.02
+    if seed % 3 == 0:
+        cloud[n // 2 :] = cloud[: n - n // 2]  # duplicated points: ties at distance 0
+    labels = rng.integers(0, int(rng.integers(2, 7)), size=n).astype(np.int64)
+    labels[0] = 0  # every label up to the largest one is used
+    _, labels = np.unique(labels, return_inverse=True)
+    sizes = np.bincount(labels).astype(np.int64)
+    for min_nodes, max_len in ((1, math.inf), (4, 0.05), (10, 0.2)):
+        torso, kept, br, bw = _bridges(cloud, labels, sizes, min_nodes, max_len)
+        want_torso, want = _bridges_by_every_pair(cloud, labels, sizes, min_nodes, max_len)
+        assert torso == want_torso
+        assert [(int(a), int(b)) for a, b in br] == [(a, b) for a, b, _ in want]
+        np.testing.assert_array_equal(bw, [w for _, _, w in want])
+        bridged = {int(labels[a]) for a, _ in br} | {torso}
+        np.testing.assert_array_equal(kept, np.isin(labels, sorted(bridged)))
