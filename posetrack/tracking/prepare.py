@@ -539,6 +539,41 @@ def _to_z(
     return z
 
 
+#: A selection network of 19 compare-exchanges whose position 4 receives the median of
+#: 9 values (the 0-1 principle checks it on all 512 binary inputs, in the tests).
+MEDIAN9_NETWORK = (
+    (1, 2), (4, 5), (7, 8), (0, 1), (3, 4), (6, 7), (1, 2), (4, 5), (7, 8), (0, 3),
+    (5, 8), (4, 7), (3, 6), (1, 4), (2, 5), (4, 7), (4, 2), (6, 4), (4, 2),
+)  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _median_of_9(b: FloatArray) -> float:
+    """The median of ``b[:9]`` by :data:`MEDIAN9_NETWORK`, each compare-exchange written
+    out (a loop over the table is not unrolled by numba: 3x slower)."""
+    p0, p1, p2, p3, p4, p5, p6, p7, p8 = b[0], b[1], b[2], b[3], b[4], b[5], b[6], b[7], b[8]
+    p1, p2 = min(p1, p2), max(p1, p2)
+    p4, p5 = min(p4, p5), max(p4, p5)
+    p7, p8 = min(p7, p8), max(p7, p8)
+    p0, p1 = min(p0, p1), max(p0, p1)
+    p3, p4 = min(p3, p4), max(p3, p4)
+    p6, p7 = min(p6, p7), max(p6, p7)
+    p1, p2 = min(p1, p2), max(p1, p2)
+    p4, p5 = min(p4, p5), max(p4, p5)
+    p7, p8 = min(p7, p8), max(p7, p8)
+    p0, p3 = min(p0, p3), max(p0, p3)
+    p5, p8 = min(p5, p8), max(p5, p8)
+    p4, p7 = min(p4, p7), max(p4, p7)
+    p3, p6 = min(p3, p6), max(p3, p6)
+    p1, p4 = min(p1, p4), max(p1, p4)
+    p2, p5 = min(p2, p5), max(p2, p5)
+    p4, p7 = min(p4, p7), max(p4, p7)
+    p4, p2 = min(p4, p2), max(p4, p2)
+    p6, p4 = min(p6, p4), max(p6, p4)
+    p4, p2 = min(p4, p2), max(p4, p2)
+    return float(p4)
+
+
 @numba.njit(cache=True)
 def _median3(z: FloatArray, mask: BoolArray) -> FloatArray:
     """Step 5: median of the masked z values of each masked pixel's 3×3 window."""
@@ -560,6 +595,9 @@ def _median3(z: FloatArray, mask: BoolArray) -> FloatArray:
                     else:
                         buf[k] = np.inf
                     k += 1
+            if n == 9:  # a full window (most pixels): the median alone
+                out[v, u] = _median_of_9(buf)
+                continue
             # ... sorted by an odd-even transposition network (9 rounds sort 9 values;
             # branch-free min/max), so the n masked values come first, in order
             for r in range(9):

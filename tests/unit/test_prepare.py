@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -215,6 +216,33 @@ def test_median_matches_numpy_on_random_windows() -> None:
                 win = d[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
                 ref = np.median(win[win > 0])
                 assert out.points_cam[v, u, 2] == pytest.approx(ref, abs=1e-12)
+
+
+def test_the_median_network_selects_the_median_of_every_binary_input() -> None:
+    # the 0-1 principle: a comparator network selects the median of every input iff it
+    # does for all 2^9 inputs of 0s and 1s
+    for bits in itertools.product([0.0, 1.0], repeat=9):
+        p = list(bits)
+        for a, b in P.MEDIAN9_NETWORK:
+            p[a], p[b] = min(p[a], p[b]), max(p[a], p[b])
+        assert p[4] == sorted(bits)[4]
+        assert P._median_of_9(np.array(bits)) == sorted(bits)[4]
+
+
+def test_the_median_of_full_windows_is_numpys_on_ties_and_spread_values() -> None:
+    rng = np.random.default_rng(8)
+    for values in (rng.uniform(1.0, 4.0, (30, 40)), rng.integers(0, 3, (30, 40)) + 2.0):
+        mask = np.ones(values.shape, dtype=bool)
+        mask[rng.random(values.shape) < 0.1] = False  # some windows not full
+        got = P._median3(values, mask)
+        for v in range(30):
+            for u in range(40):
+                if mask[v, u]:
+                    win = values[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
+                    ok = mask[max(v - 1, 0) : v + 2, max(u - 1, 0) : u + 2]
+                    assert got[v, u] == np.median(win[ok])
+                else:
+                    assert got[v, u] == 0.0
 
 
 # --- back-projection --------------------------------------------------------------------
