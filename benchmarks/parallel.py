@@ -10,7 +10,7 @@ Writes ``results/bench/parallel.json``:
 - a fresh process' cost of its first tracked frame (numba's on-disk cache loaded, not
   compiled: target < 1 s), as a Dask worker pays it;
 - Kinect-resolution (640 x 480) tracking time per frame, median on one core, each
-  frame's time from the fastest of :data:`WALL_REPEATS` runs (target <= 12 ms), and the
+  frame's time from the fastest of :data:`KINECT_REPEATS` runs (target <= 12 ms), and the
   sensor effects' time per frame at 640 x 480, median of 30 calls (target <= 6 ms).
 
 Run ``python benchmarks/parallel.py --help``.
@@ -37,6 +37,9 @@ POSETRACK = str(Path(sys.executable).with_name("posetrack"))
 #: Runs of each timed tracking job; the fastest counts (the work is deterministic, and on
 #: a shared host other work only adds time).
 WALL_REPEATS = 2
+#: Runs of the Kinect sequence (84 frames, about 1.5 s a run): tracking is deterministic,
+#: and a shared host's interference only adds time to a frame.
+KINECT_REPEATS = 4
 
 FIRST_FRAME = """
 import sys, time
@@ -92,7 +95,7 @@ def bench_kinect(seq_path: Path, db_path: Path) -> dict[str, Any]:
     os.sched_setaffinity(0, {min(old)})
     try:
         track_sequence(seq_path, db, TrackerParams())  # compile, index
-        runs = [track_sequence(seq_path, db, TrackerParams()) for _ in range(WALL_REPEATS)]
+        runs = [track_sequence(seq_path, db, TrackerParams()) for _ in range(KINECT_REPEATS)]
     finally:
         os.sched_setaffinity(0, old)
     res = runs[0]
@@ -112,7 +115,7 @@ def bench_kinect(seq_path: Path, db_path: Path) -> dict[str, Any]:
         "median_points": float(np.median(res.extra["n_points"])),
         "track_median_ms": float(np.median(t.sum(axis=1))),
         "track_first_run_median_ms": float(np.median(stack[0].sum(axis=1))),
-        "track_timing": f"per frame, the fastest of {WALL_REPEATS} runs",
+        "track_timing": f"per frame, the fastest of {KINECT_REPEATS} runs",
         "track_stage_median_ms": {
             s: float(np.median(t[:, i]))
             for i, s in enumerate(("prep", "local_opt", "extrema", "lookup", "voting"))
