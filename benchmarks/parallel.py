@@ -11,7 +11,11 @@ Writes ``results/bench/parallel.json``:
   compiled: target < 1 s), as a Dask worker pays it;
 - Kinect-resolution (640 x 480) tracking time per frame, median on one core, each
   frame's time from the fastest of :data:`KINECT_REPEATS` runs (target <= 12 ms), and the
-  sensor effects' time per frame at 640 x 480, median of 30 calls (target <= 6 ms).
+  sensor effects' time per frame at 640 x 480, the median of 30 calls in the fastest of
+  3 batches (target <= 6 ms);
+- what two processes at once give on this machine: one ``track`` of a sequence alone and
+  two at once, and the speed-up ``2 × alone / pair`` that two jobs could reach with no
+  cost of Dask at all (the two cores share caches and memory).
 
 Run ``python benchmarks/parallel.py --help``.
 """
@@ -40,6 +44,9 @@ WALL_REPEATS = 2
 #: Runs of the Kinect sequence (84 frames, about 1.5 s a run): tracking is deterministic,
 #: and a shared host's interference only adds time to a frame.
 KINECT_REPEATS = 4
+#: Sensor-effect calls per batch, and batches (the fastest batch's median is reported).
+SENSOR_CALLS = 30
+SENSOR_BATCHES = 3
 
 FIRST_FRAME = """
 import sys, time
@@ -63,6 +70,32 @@ def _run(args: list[str], env: dict[str, str]) -> float:
     t0 = time.perf_counter()
     subprocess.run([POSETRACK, *args], check=True, env=env, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
+
+
+def _concurrency(seq: Path, db: Path, work: Path, env: dict[str, str]) -> dict[str, Any]:
+    """What two processes on this machine's two cores can give: the wall time of one
+    ``track --jobs 1`` of a sequence alone and of two of them at once (each the fastest
+    of :data:`WALL_REPEATS`, alternately), and the speed-up two jobs could reach without
+    any cost of Dask, ``2 × alone / pair``."""
+    alone: list[float] = []
+    pair: list[float] = []
+    cmd = [POSETRACK, "track", str(seq), "--db", str(db), "--overwrite", "-q", "--out"]
+    for _ in range(WALL_REPEATS):
+        alone.append(_run([*cmd[1:], str(work / "c0")], env))
+        t0 = time.perf_counter()
+        procs = [
+            subprocess.Popen([*cmd, str(work / f"c{k}")], env=env, stdout=subprocess.DEVNULL)
+            for k in (1, 2)
+        ]
+        if any(pr.wait() != 0 for pr in procs):
+            raise RuntimeError("posetrack track failed")
+        pair.append(time.perf_counter() - t0)
+    return {
+        "sequence": seq.stem,
+        "alone_wall_s": min(alone),
+        "two_at_once_wall_s": min(pair),
+        "ceiling_speedup": 2.0 * min(alone) / min(pair),
+    }
 
 
 def _one_core_ms(fn: Any, repeats: int) -> list[float]:
@@ -107,7 +140,13 @@ def bench_kinect(seq_path: Path, db_path: Path) -> dict[str, Any]:
     clean = np.where(seq.depth_m[len(seq.depth_m) // 2] > 0, seq.depth_m[len(seq.depth_m) // 2], 0)
     sensor = sensor_profile("kinect1")
     rng = np.random.default_rng(0)
-    sensor_ms = _one_core_ms(lambda: apply_sensor(clean, seq.camera, sensor, rng), 30)
+    # the same work in every call: the median of each batch of calls, the fastest batch
+    # (a shared host's interference only adds time, and comes in bursts)
+    batches = [
+        _one_core_ms(lambda: apply_sensor(clean, seq.camera, sensor, rng), SENSOR_CALLS)
+        for _ in range(SENSOR_BATCHES)
+    ]
+    sensor_ms = min(batches, key=lambda b: float(np.median(b)))
     return {
         "sequence": seq.name,
         "resolution": [seq.camera.width, seq.camera.height],
@@ -121,6 +160,10 @@ def bench_kinect(seq_path: Path, db_path: Path) -> dict[str, Any]:
             for i, s in enumerate(("prep", "local_opt", "extrema", "lookup", "voting"))
         },
         "sensor_median_ms": float(np.median(sensor_ms)),
+        "sensor_timing": (
+            f"median of {SENSOR_CALLS} calls, the fastest of {SENSOR_BATCHES} batches"
+        ),
+        "sensor_batch_median_ms": [float(np.median(b)) for b in batches],
         "sensor_fastest_ms": float(np.min(sensor_ms)),
         "sensor_quartile_ms": float(np.percentile(sensor_ms, 25)),
     }
@@ -180,7 +223,8 @@ def main(argv: list[str] | None = None) -> int:
         )  # fmt: skip
         read_s, setup_s, frame_s = (float(x) for x in first.stdout.split())
         kinect = bench_kinect(suite / "walk_kinect1.h5", db)
-    data = {
+        ceiling = _concurrency(suite / "balance_turned-30_sr4000.h5", db, work, env)
+    data: dict[str, Any] = {
         "benchmark": "parallel",
         "track_standard_suite": {
             "sequences": n_seq,
@@ -191,6 +235,7 @@ def main(argv: list[str] | None = None) -> int:
             "speedup": serial_s / jobs2_s,
             "target_speedup": 1.6,
             "met": bool(serial_s / jobs2_s >= 1.6),
+            "two_processes_at_once": ceiling,
         },
         "sweep_quick_2x2_jobs2": {
             "pairs": n_pairs,
@@ -226,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     t = data["track_standard_suite"]
     print(
         f"parallel: track {n_seq} sequences {serial_s:.0f} s (1 job) / {jobs2_s:.0f} s (2 jobs) "
-        f"= {t['speedup']:.2f}x (target 1.6); sweep {60.0 * n_pairs / sweep_s:.1f} sequences/min; "
+        f"= {t['speedup']:.2f}x (target 1.6; two processes at once allow "
+        f"{ceiling['ceiling_speedup']:.2f}x); sweep {60.0 * n_pairs / sweep_s:.1f} sequences/min; "
         f"first frame of a fresh process {frame_s:.2f} s; Kinect {kinect['track_median_ms']:.1f} "
         f"ms/frame, sensor {kinect['sensor_median_ms']:.1f} ms/frame -> {path}"
     )
