@@ -40,7 +40,7 @@ effect (always the same number of draws), so the realisation of one effect does 
 depend on which other effects are switched on, and the result is a pure function of
 the generator's state.  The noise's standard normal values are the normal quantiles of
 32-bit uniform draws (:func:`standard_normals`: within 2e-6 σ of the exact quantile,
-four times cheaper than numpy's ziggurat), and the dropouts' positions are drawn as
+about a third of the cost of numpy's ziggurat), and the dropouts' positions are drawn as
 geometric gaps (:func:`dropout_positions`), not as one uniform value per pixel.
 """
 
@@ -249,7 +249,7 @@ def sensor_profile(camera_name: str) -> SensorParams:
 # numpy's ziggurat draws at about 18 ns each on this project's 2-core host (5.5 ms an
 # image, most of the effects' time).  Each value is instead the normal quantile at
 # ``p = (k + 0.5) / 2^32`` of 32 random bits ``k`` (half a raw 64-bit word of the
-# generator), about 5 ns: inside [8/4096, 4088/4096] the cubic Hermite interpolation of
+# generator), about 6 ns with the draw: inside [8/4096, 4088/4096] the cubic Hermite interpolation of
 # a 4,096-bin table of the quantile and its slope (within 2e-6 of the exact quantile,
 # in units of σ); outside it (0.4 % of the draws, |z| > 2.885, down to ±6.34) the
 # quantile itself, by Newton's method on ``erfc``.  The dropouts are Bernoulli trials

@@ -296,9 +296,9 @@ def _ramp(x: float, zero: float, full: float) -> float:
 @numba.njit(cache=True)
 def _near_median(pts: NDArray[np.float64], radius2_m2: float) -> NDArray[np.float64]:
     """Step 1 with the median centre: the points (N >= 1, 3) within ``sqrt(radius2_m2)``
-    of the per-axis median, in their order (numpy's ``np.median(pts, axis=0)`` and
-    squared distances ``(dx² + dy²) + dz²``, the same values, compiled: 5x faster at
-    3,600 points)."""
+    of the per-axis median, in their order: numpy's ``np.median(pts, axis=0)`` and
+    squared distances ``(dx² + dy²) + dz²``, the same values, compiled (a whole
+    :meth:`ViewDirectionFilter.update` 0.34 → 0.19 ms, median over a suite's frames)."""
     n = pts.shape[0]
     centre = np.empty(3)
     for c in range(3):
