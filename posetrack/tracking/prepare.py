@@ -188,9 +188,10 @@ class PrepParams:
         the preparation (extrema, local optimisation, vote) then works on that cloud.
         0 = no budget.  The default, 6,000, leaves every SR4000 frame of the standard
         suite as it is (at most 3,140 points) and reduces Kinect frames (640×480:
-        12,000 to 36,000 points) by 2×2 or 3×3 blocks; on the suite's Kinect sequences
-        2×2 blocks measured the same eq. 7 as the full cloud (65.7 mm both, seeds 0-2)
-        and a 2.3× shorter run.
+        12,000 to 36,000 points) by 2×2 or 3×3 blocks.  On the suite's Kinect sequences
+        (seeds 0-2, hybrid) the full cloud measured 41.5 mm, budgets of 6,000 / 4,000 /
+        3,000 points 41.7 / 41.7 / 42.4 mm, with 2.5× shorter runs than the full cloud
+        at 6,000 and 12.2 / 11.9 / 11.6 ms a frame (walk_kinect1, one core).
     cloud_scale : float
         Scale factor of the cloud about its centroid (paper Fig. 7), dimensionless (> 0,
         default 1.0 = no scaling).
