@@ -79,12 +79,14 @@ def _concurrency(seq: Path, db: Path, work: Path, env: dict[str, str]) -> dict[s
     any cost of Dask, ``2 × alone / pair``."""
     alone: list[float] = []
     pair: list[float] = []
-    cmd = [POSETRACK, "track", str(seq), "--db", str(db), "--overwrite", "-q", "--out"]
+    args = ["track", str(seq), "--db", str(db), "--overwrite", "-q", "--out"]
     for _ in range(WALL_REPEATS):
-        alone.append(_run([*cmd[1:], str(work / "c0")], env))
+        alone.append(_run([*args, str(work / "c0")], env))
         t0 = time.perf_counter()
         procs = [
-            subprocess.Popen([*cmd, str(work / f"c{k}")], env=env, stdout=subprocess.DEVNULL)
+            subprocess.Popen(
+                [POSETRACK, *args, str(work / f"c{k}")], env=env, stdout=subprocess.DEVNULL
+            )
             for k in (1, 2)
         ]
         if any(pr.wait() != 0 for pr in procs):

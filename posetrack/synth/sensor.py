@@ -249,12 +249,12 @@ def sensor_profile(camera_name: str) -> SensorParams:
 # numpy's ziggurat draws at about 18 ns each on this project's 2-core host (5.5 ms an
 # image, most of the effects' time).  Each value is instead the normal quantile at
 # ``p = (k + 0.5) / 2^32`` of 32 random bits ``k`` (half a raw 64-bit word of the
-# generator), about 6 ns with the draw: inside [8/4096, 4088/4096] the cubic Hermite interpolation of
-# a 4,096-bin table of the quantile and its slope (within 2e-6 of the exact quantile,
-# in units of σ); outside it (0.4 % of the draws, |z| > 2.885, down to ±6.34) the
-# quantile itself, by Newton's method on ``erfc``.  The dropouts are Bernoulli trials
-# per pixel: their positions are drawn as geometric gaps, about ``p·N`` draws instead
-# of ``N`` uniform ones, with the same distribution.
+# generator), about 6 ns with the draw: inside [8/4096, 4088/4096] the cubic Hermite
+# interpolation of a 4,096-bin table of the quantile and its slope (within 2e-6 of the
+# exact quantile, in units of σ); outside it (0.4 % of the draws, |z| > 2.885, down to
+# ±6.34) the quantile itself, by Newton's method on ``erfc``.  The dropouts are
+# Bernoulli trials per pixel: their positions are drawn as geometric gaps, about
+# ``p·N`` draws instead of ``N`` uniform ones, with the same distribution.
 
 #: log2 of the number of bins of the quantile table.
 _QUANTILE_BITS = 12

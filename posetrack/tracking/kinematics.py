@@ -96,7 +96,6 @@ __all__ = [
     "rest_vertex_normals",
     "skin_jacobian_kernel",
     "skin_kernel",
-    "skin_rotations_kernel",
 ]
 
 #: Codes of :attr:`SkinModel.dof_kind`.
@@ -849,22 +848,13 @@ def difference_kernel(
 @numba.njit(cache=True)
 def skin_kernel(theta: FloatArray, tables: KinematicTables) -> FloatArray:
     """:meth:`SkinModel.skin` as a kernel on :attr:`SkinModel.tables`: vertices (n, 3)."""
-    return skin_rotations_kernel(theta, tables)[0]
-
-
-@numba.njit(cache=True)
-def skin_rotations_kernel(
-    theta: FloatArray, tables: KinematicTables
-) -> tuple[FloatArray, FloatArray]:
-    """:func:`skin_kernel`'s vertices (n, 3) and the segments' global rotations
-    (20, 3, 3)."""
     (offsets, parents, joint_group, group_kind, group_start, group_size, group_axes,
      rest_pivots, rest, _, bone_ids, bone_weights) = tables[:12]  # fmt: skip
     j, r, _, _ = _kinematics_kernel(
         theta, offsets, parents, joint_group, group_kind, group_start, group_size, group_axes
     )
     t = _bone_transforms(j, r, parents, rest_pivots)
-    return _skin_kernel(r, t, rest, bone_ids, bone_weights), r
+    return _skin_kernel(r, t, rest, bone_ids, bone_weights)
 
 
 @numba.njit(cache=True)

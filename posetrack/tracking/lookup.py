@@ -60,7 +60,7 @@ from posetrack.database.normalize import normalize_theta
 from posetrack.database.sampling import mean_joint_distances
 from posetrack.database.store import PoseDatabase
 from posetrack.errors import ConfigError
-from posetrack.tracking.kinematics import KinematicTables, SkinModel, skin_rotations_kernel
+from posetrack.tracking.kinematics import KinematicTables, SkinModel, pose_kernel
 from posetrack.tracking.sums import pairwise_sum
 
 FloatArray = NDArray[np.float64]
@@ -275,25 +275,19 @@ def _surface_centroids(thetas: FloatArray, tables: KinematicTables, area: FloatA
     """Centroid of the camera-facing surface of every normalised pose (F, 42): the
     mesh's vertices (``tables`` of a model of every vertex) weighted by the image area
     they cover, their share of the surface ``area`` (V,) times the cosine of their
-    normal (the rest normal turned by the dominant bone) towards the camera (+Z); (F, 3).
+    posed normal (:func:`~posetrack.tracking.kinematics.pose_kernel`) towards the
+    camera (+Z); (F, 3).
     """
-    rest_normals, dominant = tables[9], tables[12]
-    n = rest_normals.shape[0]
+    n = tables[8].shape[0]
     out = np.empty((thetas.shape[0], 3))
     w = np.empty(n)
     wx = np.empty(n)
     wy = np.empty(n)
     wz = np.empty(n)
     for f in range(thetas.shape[0]):
-        verts, rot = skin_rotations_kernel(thetas[f], tables)
+        verts, normals, _ = pose_kernel(thetas[f], tables)
         for i in range(n):
-            b = dominant[i]
-            nz = (
-                rot[b, 2, 0] * rest_normals[i, 0]
-                + rot[b, 2, 1] * rest_normals[i, 1]
-                + rot[b, 2, 2] * rest_normals[i, 2]
-            )
-            w[i] = area[i] * max(nz, 0.0)
+            w[i] = area[i] * max(normals[i, 2], 0.0)
             wx[i] = verts[i, 0] * w[i]
             wy[i] = verts[i, 1] * w[i]
             wz[i] = verts[i, 2] * w[i]

@@ -857,16 +857,16 @@ class Tracker:
             if other and other[0].index != found[0].index:
                 starts = [c[0].theta_w for c in (found, other)]
                 screen = self.dual_screen_localopt
-                if screen is not None:
+                if screen is not None:  # the better after a few iterations goes on alone
                     first = [self._refine(t, scene, screen) for t in starts]
                     clock.lap("local_opt")
                     pick = int(np.argmin([self._score(t, scene, temporal=False) for t in first]))
                     clock.lap("voting")
-                    theta = self._refine(starts[pick], scene, self.db_localopt)
-                    clock.lap("local_opt")
-                    return theta
+                    starts = [starts[pick]]
                 thetas = [self._refine(t, scene, self.db_localopt) for t in starts]
                 clock.lap("local_opt")
+                if len(thetas) == 1:
+                    return thetas[0]
                 scores = [self._score(t, scene, temporal=False) for t in thetas]
                 clock.lap("voting")
                 return thetas[int(np.argmin(scores))]
